@@ -2,7 +2,7 @@
 
 `ControllerApp` is what the 1 kHz loop (`firmware_py.main`) runs each cycle, and what the
 in-process closed loop (`seat-sim run`) runs with the same objects, so the two differ only in
-how frames travel. Pure: no clock (time is the cycle count times the period), no I/O.
+how frames travel. Pure: no clock (time is the plant's step count times the period), no I/O.
 """
 
 from __future__ import annotations
@@ -76,6 +76,13 @@ class ControllerApp:
         self._last_step = 0
         self._newest_step: int | None = None
         self._refused_step: int | None = None
+        # The reference's clock is the plant's: the newest fresh PlantStep, unwrapped from 16
+        # bits, plus the cycles since it. Counting the controller's own cycles instead shifts a
+        # sine reference against the plant (the cycles before the plant starts, the periods a
+        # real-time plant skips). A plant restart restarts the clock with the plant; joining a
+        # running plant, the clock knows its time only modulo 65.536 s (the counter's range).
+        self._plant_steps = 0
+        self._ref_steps = -1
         self.run_id: int | None = None
 
     # --- input ----------------------------------------------------------------------------
@@ -121,6 +128,7 @@ class ControllerApp:
         if reading is not None and not self._is_fresh(reading.step):
             c.old_readings += 1
             reading, fault = None, FaultCode.BAD_COUNTER
+        self._ref_steps = self._plant_steps if reading is not None else self._ref_steps + 1
         if reading is not None:
             c.readings += 1
             fault = self.safety.plausibility(reading.measurements, self.safety.last_command_m)
@@ -137,7 +145,7 @@ class ControllerApp:
         wanted = self.safety.params.safe_command_m
         diag = None
         meas = self._last_meas
-        t_s = (c.cycles - 1) * self.period_s
+        t_s = self._ref_steps * self.period_s
         if meas is not None:
             try:
                 if decision.use_controller:
@@ -163,10 +171,15 @@ class ControllerApp:
         than half the range). A late or repeated reading is refused; two refused readings of
         consecutive steps are a new sequence (the plant restarted) and are followed."""
         newest = self._newest_step
-        is_fresh = newest is None or 1 <= (step - newest) % 65536 < 32768 or (
-            self._refused_step is not None and (step - self._refused_step) % 65536 == 1)
-        if is_fresh:
-            self._newest_step, self._refused_step = step, None
+        is_newer = newest is not None and 1 <= (step - newest) % 65536 < 32768
+        is_restart = newest is None or (not is_newer and self._refused_step is not None
+                                        and (step - self._refused_step) % 65536 == 1)
+        if is_newer:
+            self._plant_steps += (step - newest) % 65536
+        elif is_restart:
+            self._plant_steps = step
         else:
             self._refused_step = step
-        return is_fresh
+            return False
+        self._newest_step, self._refused_step = step, None
+        return True

@@ -8,6 +8,7 @@ import math
 import pytest
 
 from firmware_py.app import ControllerApp
+from firmware_py.controllers import ControllerConfig, SineReference
 from firmware_py.errors import ConfigError
 from firmware_py.frames import FaultCode, Mode, SensorReading
 from firmware_py.safety import SafetyMonitor, SafetyParams
@@ -245,3 +246,46 @@ def test_stale_entries_do_not_latch() -> None:
         b.good(P.recover_good_cycles)
         assert b.mode is Mode.ACTIVE
     assert not b.app.safety.is_latched
+
+
+
+SINE = SineReference(0.05, 0.5)
+
+
+def sine_bench() -> Bench:
+    b = Bench()
+    b.app = ControllerApp(ControllerConfig(reference=SINE))
+    return b
+
+
+def reference_at_last_cycle(b: Bench) -> float:
+    assert b.last.diagnostics is not None
+    return b.last.diagnostics.reference_m
+
+
+def test_reference_runs_on_the_plant_clock_not_the_cycle_count() -> None:
+    """Cycles without a plant (before it starts, or periods it skipped) do not shift the
+    sine; across the 16-bit wrap the clock goes on; a stale cycle advances it by one period."""
+    b = sine_bench()
+    for _ in range(700):
+        b.last = b.app.cycle()  # no plant yet
+    b.step = 65536 - P.init_good_cycles - 3
+    b.good(P.init_good_cycles + 10)  # the step counter wraps at 65536 during these
+    assert b.mode is Mode.ACTIVE and b.step > 65536
+    assert reference_at_last_cycle(b) == pytest.approx(SINE.at((b.step - 1) * DT).position_m)
+    b.step += 6  # the plant skipped six periods
+    b.good()
+    assert reference_at_last_cycle(b) == pytest.approx(SINE.at((b.step - 1) * DT).position_m)
+    b.stale()  # DEGRADED: the law runs on, one period later
+    assert b.mode is Mode.DEGRADED
+    assert reference_at_last_cycle(b) == pytest.approx(SINE.at((b.step - 1) * DT).position_m)
+
+
+def test_reference_clock_restarts_with_the_plant() -> None:
+    b = sine_bench()
+    b.good(P.init_good_cycles + 500)
+    b.stale(P.stale_limit_cycles + 1)
+    b.step = 0  # the plant restarted
+    b.good(P.recover_good_cycles + 2)
+    assert b.mode is Mode.ACTIVE
+    assert reference_at_last_cycle(b) == pytest.approx(SINE.at((b.step - 1) * DT).position_m)
