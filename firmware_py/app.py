@@ -171,13 +171,11 @@ class ControllerApp:
         than half the range). A late or repeated reading is refused; two refused readings of
         consecutive steps are a new sequence (the plant restarted) and are followed."""
         newest = self._newest_step
-        is_newer = newest is not None and 1 <= (step - newest) % 65536 < 32768
-        is_restart = newest is None or (not is_newer and self._refused_step is not None
-                                        and (step - self._refused_step) % 65536 == 1)
-        if is_newer:
+        if newest is not None and 1 <= (step - newest) % 65536 < 32768:
             self._plant_steps += (step - newest) % 65536
-        elif is_restart:
-            self._plant_steps = step
+        elif newest is None or (self._refused_step is not None
+                                and (step - self._refused_step) % 65536 == 1):
+            self._plant_steps = step  # the first reading, or the plant restarted
         else:
             self._refused_step = step
             return False
