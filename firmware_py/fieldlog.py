@@ -1,7 +1,7 @@
 """seat-log: the field logger beside the controller, and the offline summary of its logs.
 
     seat-log record --bus socketcan:can0 --dir /var/log/seat-log     (or --config FILE)
-    seat-log summarize FILE.log --out DIR
+    seat-log summarize FILE.log [FILE.log ...] --out DIR
 
 Design (docs/FIELD-LOGGING.md). `record` is a separate process (systemd/seat-log.service),
 not a thread of the controller: it sees every frame on the bus (also the ones the controller
@@ -19,7 +19,8 @@ never waited for) and a writer thread empties it:
   estimated seat a_w of the minute and VDV so far, modes and fault codes seen in the status
   frames, the controller's overrun count, lost sensor steps, refused frames.
 
-`summarize` turns a log into the comfort metrics of a run (as seat-plant's metrics.json, from
+`summarize` turns a log (one file, or a rotated set given in order: `DIR/seat-*.log`, whose
+names sort in time) into the comfort metrics of a run (as seat-plant's metrics.json, from
 what the bus carries) and plots. The seat's own acceleration is not on the bus: it is
 estimated as base acceleration + d^2(stroke)/dt^2 (`seat_accel_estimate`), which is noisy
 and low-passed; the floor figure is measured.
@@ -35,6 +36,7 @@ import re
 import sys
 import threading
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -360,31 +362,35 @@ def record(args: argparse.Namespace) -> int:
 
 
 # --- summarize --------------------------------------------------------------------------------
-def read_log(path: Path) -> list[tuple[float, int, bytes]]:
-    """Frames of a candump log (lines that are not frames are skipped)."""
-    out = []
-    with path.open(encoding="ascii", errors="replace") as fh:
-        for line in fh:
-            item = parse_line(line)
-            if item is not None:
-                out.append(item)
-    return out
+def read_log(paths: Path | Sequence[Path]) -> Iterator[tuple[float, int, bytes]]:
+    """Frames of candump logs, file after file (lines that are not frames are skipped).
+    A generator: an hour's log (11 M frames) is never held as frames in memory."""
+    for path in [paths] if isinstance(paths, Path) else paths:
+        with path.open(encoding="ascii", errors="replace") as fh:
+            for line in fh:
+                item = parse_line(line)
+                if item is not None:
+                    yield item
 
 
-def summarize(path: Path, out_dir: Path, settle_s: float = 1.0) -> dict[str, Any]:
-    """Comfort metrics and plots of one log (see the module docstring). Returns the metrics
-    (also written to out_dir/metrics.json)."""
+def summarize(paths: Path | Sequence[Path], out_dir: Path,
+              settle_s: float = 1.0) -> dict[str, Any]:
+    """Comfort metrics and plots of one log, or of a rotated set read as one stream in the
+    order given (see the module docstring). Returns the metrics (also written to
+    out_dir/metrics.json)."""
+    files = [paths] if isinstance(paths, Path) else list(paths)
+    if not files:
+        raise SeatError("summarize: no log file given")
+    for path in files:
+        if not path.is_file():
+            raise SeatError(f"summarize: {path}: no such log file")
     codec = FrameCodec(load_database())
     traffic = TrafficStats()
     t_cmd: list[float] = []
     cmd: list[float] = []
-    t_sensor: list[float] = []
-    for t, frame_id, data in read_log(path):
+    for t, frame_id, data in read_log(files):
         frame = codec.decode(frame_id, data)
-        n_before = len(traffic.accel)
         traffic.add(frame)
-        if len(traffic.accel) > n_before:
-            t_sensor.append(t)
         if isinstance(frame, DecodedFrame) and frame.name == SPOOL_CMD:
             t_cmd.append(t)
             cmd.append(float(frame.signals["SpoolCommand"]))
@@ -393,7 +399,7 @@ def summarize(path: Path, out_dir: Path, settle_s: float = 1.0) -> dict[str, Any
     seat = seat_accel_estimate(accel, stroke)
     late = slice(int(settle_s * FS_HZ), None) if accel.size > 2 * settle_s * FS_HZ else slice(
         None)
-    metrics: dict[str, Any] = {"file": str(path), "frames": traffic.frames,
+    metrics: dict[str, Any] = {"files": [str(f) for f in files], "frames": traffic.frames,
                                "refused_frames": traffic.refused,
                                "sensor_steps": int(accel.size),
                                "sensor_steps_lost": traffic.steps_lost,
@@ -479,7 +485,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="SCHED_FIFO priority of the logger (below the loop's, e.g. 50): a "
                    "starved reader loses frames in the socket's buffer on a loaded machine")
     s = sub.add_parser("summarize", help="comfort metrics and plots of a log")
-    s.add_argument("file", type=Path)
+    s.add_argument("files", type=Path, nargs="+", metavar="FILE",
+                   help="a candump log, or a rotated set in order (DIR/seat-*.log)")
     s.add_argument("--out", type=Path, required=True)
     s.add_argument("--settle-s", type=float, default=1.0)
     return p
@@ -490,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "record":
             return record(args)
-        m = summarize(args.file, args.out, args.settle_s)
+        m = summarize(args.files, args.out, args.settle_s)
     except (SeatError, OSError) as err:
         print(f"seat-log: {err}", file=sys.stderr)
         return 1

@@ -138,6 +138,36 @@ def test_summarize_gives_the_floor_comfort_figures(tmp_path: Path) -> None:
     assert (tmp_path / "out" / "timeseries.png").stat().st_size > 1000
 
 
+
+def test_summarize_reads_a_rotated_set_as_one_run(tmp_path: Path) -> None:
+    frames = sensor_frames(6000, accel_amp=1.0, f_hz=4.0)
+    write_log(tmp_path / "whole.log", frames)
+    cut = 2 * 2500 + 1  # mid-step: a file may end between a step's two sensor frames
+    write_log(tmp_path / "seat-0000.log", frames[:cut])
+    write_log(tmp_path / "seat-0001.log", frames[cut:], t0=1.7e9 + cut * 5e-4)
+    whole = fieldlog.summarize(tmp_path / "whole.log", tmp_path / "a")
+    parts = [tmp_path / "seat-0000.log", tmp_path / "seat-0001.log"]
+    assert fieldlog.main(["summarize", *map(str, parts), "--out", str(tmp_path / "b")]) == 0
+    rotated = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert rotated["files"] == [str(x) for x in parts]
+    assert rotated["sensor_steps"] == 6000 and rotated["sensor_steps_lost"] == 0
+    for key in ("frames", "floor_aw_mps2", "seat_aw_mps2", "seat_vdv"):
+        assert rotated[key] == whole[key], key
+    # the second half alone is a different run: it starts mid-step
+    alone = fieldlog.summarize(parts[1], tmp_path / "c")
+    assert alone["sensor_steps"] < 6000
+
+
+def test_summarize_names_a_missing_file(tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    write_log(tmp_path / "a.log", sensor_frames(200))
+    missing = tmp_path / "seat-0001.log"
+    assert fieldlog.main(["summarize", str(tmp_path / "a.log"), str(missing),
+                          "--out", str(tmp_path / "out")]) == 1
+    assert str(missing) in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.hil
 @pytest.mark.skipif(hil_skip_reason() is not None, reason=str(hil_skip_reason()))
 def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Path) -> None:
