@@ -21,6 +21,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import tempfile
 import termios
 import textwrap
 import time
@@ -173,6 +174,27 @@ def test_exit_status_three_cwd_and_environment() -> None:
                 ).stdout.strip()
             ).resolve()
         )
+
+
+
+@vm_test
+def test_cwd_under_tmp_keeps_host_tmp_and_temp_files_work(tmp_path: Path) -> None:
+    # From a directory under /tmp the guest keeps the host's /tmp (over 9p), where an
+    # unlinked open file fails with ENOENT (pytest's capture died of it): TMPDIR is a tmpfs.
+    work = Path(tempfile.mkdtemp(dir="/tmp", prefix="vcan-vm-test."))
+    try:
+        (work / "host-file").write_text("seen\n")
+        proc = run_vm(
+            "--", "python3", "-c",
+            "import os, tempfile; print(open('host-file').read().strip());"
+            " f = tempfile.TemporaryFile(); f.write(b'x'); f.truncate(0);"
+            " print(os.environ['TMPDIR'], 'ok')",
+            cwd=work,
+        )
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    assert proc.returncode == 0, explain(proc)
+    assert proc.stdout.split() == ["seen", "/dev/shm", "ok"], explain(proc)
 
 
 @vm_test
