@@ -388,6 +388,27 @@ def a8(a_w: float, duration_s: float) -> float:
     return float(a_w) * math.sqrt(float(duration_s) / EIGHT_HOURS_S)
 
 
+def ride_figures(seat_accel: np.ndarray, floor_accel: np.ndarray, fs_hz: float,
+                 late: slice | np.ndarray) -> dict[str, float]:
+    """The comfort figures of a run: seat and floor a_w, seat VDV, SEAT % and seat A(8).
+
+    Both signals are Wk-filtered whole (the filter starts from rest at their first sample)
+    and judged over `late` (a slice or boolean mask: the run after its settling time), so
+    the plant's truth (`scenario.plant_metrics`) and a field log (`seat-log summarize`) give
+    their figures the same way. SEAT % is NaN when the floor's a_w is 0.
+    """
+    seat_w = wk_filter(seat_accel, fs_hz)[late]
+    floor_w = wk_filter(floor_accel, fs_hz)[late]
+    seat_aw, floor_aw = weighted_rms(seat_w), weighted_rms(floor_w)
+    return {
+        "seat_aw_mps2": seat_aw,
+        "floor_aw_mps2": floor_aw,
+        "seat_vdv": vdv(seat_w, fs_hz),
+        "seat_percent": 100.0 * seat_aw / floor_aw if floor_aw > 0 else float("nan"),
+        "seat_a8_mps2": a8(seat_aw, seat_w.size / fs_hz),
+    }
+
+
 COMFORT_BAND_LIMITS_MPS2 = (0.315, 0.561, 0.894, 1.414, 2.236)
 """Upper a_w limits of the comfort labels, m/s^2.
 

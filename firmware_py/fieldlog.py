@@ -407,16 +407,10 @@ def summarize(paths: Path | Sequence[Path], out_dir: Path,
                                "faults": traffic.faults,
                                "overrun_count": traffic.overrun_count}
     if accel.size >= 100:
-        seat_w = comfort.wk_filter(seat, FS_HZ)[late]
-        floor_w = comfort.wk_filter(accel, FS_HZ)[late]
-        seat_aw, floor_aw = comfort.weighted_rms(seat_w), comfort.weighted_rms(floor_w)
-        duration = seat_w.size / FS_HZ
+        figures = comfort.ride_figures(seat, accel, FS_HZ, late)
         metrics.update(
-            duration_s=accel.size / FS_HZ, seat_aw_mps2=seat_aw, floor_aw_mps2=floor_aw,
-            seat_vdv=comfort.vdv(seat_w, FS_HZ),
-            seat_percent=100.0 * seat_aw / floor_aw if floor_aw > 0 else float("nan"),
-            seat_a8_mps2=comfort.a8(seat_aw, duration),
-            comfort_band=comfort.comfort_band(seat_aw),
+            duration_s=accel.size / FS_HZ, **figures,
+            comfort_band=comfort.comfort_band(figures["seat_aw_mps2"]),
             stroke_peak_m=float(np.max(np.abs(stroke))),
             seat_accel_method="base accel + d2(stroke)/dt2, matched 8-sample filters "
                               "(estimate)")

@@ -223,17 +223,9 @@ def plant_metrics(cols: dict[str, np.ndarray], endstop_hits: int, settle_s: floa
     late = t >= settle_s
     if late.sum() < 10:
         late = np.ones_like(t, dtype=bool)
-    seat_w = comfort.wk_filter(cols["seat_accel_mps2"], fs)[late]
-    floor_w = comfort.wk_filter(cols["floor_accel_mps2"], fs)[late]
-    seat_aw = comfort.weighted_rms(seat_w)
-    floor_aw = comfort.weighted_rms(floor_w)
     duration = float(late.sum()) / fs
     return {
-        "seat_aw_mps2": seat_aw,
-        "floor_aw_mps2": floor_aw,
-        "seat_vdv": comfort.vdv(seat_w, fs),
-        "seat_percent": 100.0 * seat_aw / floor_aw if floor_aw > 0 else float("nan"),
-        "seat_a8_mps2": comfort.a8(seat_aw, duration),
+        **comfort.ride_figures(cols["seat_accel_mps2"], cols["floor_accel_mps2"], fs, late),
         "force_peak_n": float(np.max(np.abs(cols["force_n"]))),
         "force_rms_n": float(np.sqrt(np.mean(cols["force_n"][late] ** 2))),
         "stroke_peak_m": float(np.max(np.abs(cols["stroke_m"]))),

@@ -16,6 +16,7 @@ from firmware_py.comfort import (
     WkFilter,
     a8,
     comfort_band,
+    ride_figures,
     seat_percent,
     vdv,
     weighted_rms,
@@ -193,6 +194,27 @@ def test_seat_percent() -> None:
         seat_percent(x, np.zeros_like(x), FS)
     with pytest.raises(ConfigError, match=r"^floor_accel:"):
         seat_percent(x, x[:-1], FS)
+
+
+
+def test_ride_figures_judge_the_late_part_of_whole_filtered_signals() -> None:
+    rng = np.random.default_rng(7)
+    floor = rng.normal(size=6000)
+    seat = 0.3 * floor + 0.05 * rng.normal(size=6000)
+    late = slice(1000, None)
+    got = ride_figures(seat, floor, FS, late)
+    seat_w, floor_w = wk_filter(seat, FS)[late], wk_filter(floor, FS)[late]
+    assert got["seat_aw_mps2"] == weighted_rms(seat_w)
+    assert got["floor_aw_mps2"] == weighted_rms(floor_w)
+    assert got["seat_vdv"] == vdv(seat_w, FS)
+    assert got["seat_percent"] == pytest.approx(100 * weighted_rms(seat_w) / weighted_rms(floor_w))
+    assert got["seat_a8_mps2"] == a8(weighted_rms(seat_w), 5.0)
+    # a boolean mask selects the same as the slice
+    mask = np.arange(6000) >= 1000
+    assert ride_figures(seat, floor, FS, mask) == got
+    # filtered whole, not from the cut: the first second is the filter's start from rest
+    assert got["seat_aw_mps2"] != weighted_rms(wk_filter(seat[1000:], FS))
+    assert math.isnan(ride_figures(seat, np.zeros(6000), FS, late)["seat_percent"])
 
 
 def test_a8() -> None:
