@@ -119,7 +119,8 @@ class TrafficStats:
     overrun_count: int = 0
     steps_lost: int = 0
     _last_step: int | None = None
-    _a: dict[int, tuple[float, float]] = field(default_factory=dict)  # step -> accel
+    # the newest SENSORS_A not yet paired with its SENSORS_B: (PlantStep % 16, accel)
+    _a: tuple[int, float] | None = None
     accel: list[float] = field(default_factory=list)
     stroke: list[float] = field(default_factory=list)
 
@@ -136,12 +137,12 @@ class TrafficStats:
                 if 1 < gap < 32768:
                     self.steps_lost += gap - 1
             self._last_step = step
-            self._a = {step % 16: (float(s["SprungAccel"]), 0.0)}
+            self._a = (step % 16, float(s["SprungAccel"]))
         elif frame.name == SENSORS_B:
-            pair = self._a.pop(int(s["PlantStepLow"]), None)
-            if pair is not None:
-                self.accel.append(pair[0])
+            if self._a is not None and self._a[0] == int(s["PlantStepLow"]):
+                self.accel.append(self._a[1])
                 self.stroke.append(float(s["Stroke"]))
+                self._a = None
         elif frame.name == SPOOL_CMD:
             self.commands += 1
         elif frame.name == CTRL_STATUS:
