@@ -1,6 +1,6 @@
 """The firmware's per-cycle logic without the bus: frames in, checked, controlled, command out.
 
-`ControllerApp` is what the 1 kHz loop (`firmware_py.main`) runs each cycle, and what the
+`ControllerApp` is what the 1 kHz loop (`firmware_py.runtime.cli`) runs each cycle, and what the
 in-process closed loop (`seat-sim run`) runs with the same objects, so the two differ only in
 how frames travel. Pure: no clock (time is the plant's step count times the period), no I/O.
 """
@@ -10,23 +10,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from firmware_py.controllers import ControllerConfig, ControllerDiagnostics, SeatController
-from firmware_py.e2e import E2EStatus
-from firmware_py.frames import (
+from firmware_py.core.controllers import ControllerConfig, ControllerDiagnostics, SeatController
+from firmware_py.core.safety import SafetyMonitor, SafetyParams
+from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
+from firmware_py.link.codec import (
     HIL_SYNC,
     SENSORS_A,
     SENSORS_B,
     DecodedFrame,
-    FaultCode,
-    Mode,
     RejectedFrame,
     RejectReason,
     SensorAssembler,
-    SensorReading,
 )
-from firmware_py.safety import SafetyMonitor, SafetyParams
-from firmware_py.signals import Measurements
-from firmware_py.timing import CONTROL_PERIOD_S
+from firmware_py.link.e2e import E2EStatus
 
 _REJECT_FAULT = {
     RejectReason.WRONG_CRC: FaultCode.BAD_CRC,
@@ -64,9 +60,9 @@ class ControllerApp:
     """Safety monitor around the seat controller, fed with frames or with readings."""
 
     def __init__(self, controller: ControllerConfig | None = None,
-                 safety: SafetyParams | None = None, period_s: float = CONTROL_PERIOD_S) -> None:
+                 safety: SafetyParams | None = None, *, period_s: float) -> None:
         self.controller = SeatController(controller)
-        self.safety = SafetyMonitor(safety)
+        self.safety = SafetyMonitor(safety, period_s=period_s)
         self.period_s = period_s
         self.assembler = SensorAssembler()
         self.counters = AppCounters()

@@ -13,17 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_py.app import ControllerApp
-from firmware_py.controllers import (
+from firmware_py.core.controllers import (
     ControllerConfig,
     ControllerKind,
     IsolationReference,
     SineReference,
 )
-from firmware_py.frames import SensorReading
-from firmware_py.safety import SafetyParams
-from firmware_py.smc import MassBounds
+from firmware_py.core.safety import SafetyParams
+from firmware_py.core.signals import SensorReading
+from firmware_py.core.smc import MassBounds
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics.sensors import SensorParams
 from plant_emulator.scenario import PASSIVE_MODES, PlantBench, Scenario, quantize_command
-from plant_emulator.sensors import SensorParams
 
 
 def controller_config(kind: ControllerKind, scenario: Scenario,
@@ -58,7 +59,7 @@ def run_closed_loop(scenario: Scenario, kind: ControllerKind,
     safety: the safety monitor's parameters (default: the firmware's).
     """
     config = config or controller_config(kind, scenario)
-    app = ControllerApp(config, safety)
+    app = ControllerApp(config, safety, period_s=CONTROL_PERIOD_S)
     bench = PlantBench(scenario, is_bypassed=app.controller.is_bypassed, sensors=sensors)
     n = scenario.steps
     s = np.full(n, np.nan)

@@ -10,7 +10,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from firmware_py.controllers import ControllerKind
+from firmware_py.core.controllers import ControllerKind
 from plant_emulator.scenario import REFERENCES, ROAD_KINDS, Scenario
 
 KINDS = [k.value for k in ControllerKind]

@@ -20,9 +20,9 @@ import dataclasses
 
 import numpy as np
 
-from firmware_py.e2e import next_counter
-from firmware_py.errors import ConfigError
-from firmware_py.signals import Measurements
+from firmware_py.core.errors import ConfigError
+from firmware_py.core.signals import Measurements
+from firmware_py.link.e2e import next_counter
 
 SENSORS = tuple(f.name for f in dataclasses.fields(Measurements))
 

@@ -95,10 +95,10 @@ def orchestrate(bus: str, args: argparse.Namespace) -> dict[str, Any]:
     (out / "controller.toml").write_text(
         _controller_toml(args.controller, args.reference, 2.0 * scale))
     py = sys.executable
-    ctrl_cmd = [py, "-m", "firmware_py.main", "--bus", bus, "--mode", args.mode,
+    ctrl_cmd = [py, "-m", "firmware_py.runtime.cli", "--bus", bus, "--mode", args.mode,
                 "--config", str(out / "controller.toml"),
                 "--stats-out", str(out / "controller.json")]
-    plant_cmd = [py, "-m", "plant_emulator.main", "--bus", bus, "--mode", args.mode,
+    plant_cmd = [py, "-m", "plant_emulator.plant_process", "--bus", bus, "--mode", args.mode,
                  "--road", args.road, "--road-class", args.road_class,
                  "--speed", str(args.speed), "--duration", str(args.duration),
                  "--driver-mass", str(args.driver_mass), "--seed", str(args.seed),

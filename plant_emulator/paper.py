@@ -1,8 +1,8 @@
 """The paper's own simulation (sections 8 and 9), reproduced: SMC alone against SMC + "QFT".
 
-Both runs use the same `firmware_py.smc.SlidingModeLaw` objects the firmware runs, at the
-paper's 1 kHz, on the force-level seat model of eq. 1/25 (`plant_emulator.seat`) integrated by
-RK4 at 10 substeps per period with the force held over each period.
+Both runs use the same `firmware_py.core.smc.SlidingModeLaw` objects the firmware runs, at the
+paper's 1 kHz, on the force-level seat model of eq. 1/25 (`plant_emulator.physics.seat`)
+integrated by RK4 at 10 substeps per period with the force held over each period.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firmware_py.errors import require, require_finite, require_finite_positive
-from firmware_py.smc import (
+from firmware_py.core.errors import require, require_finite, require_finite_positive
+from firmware_py.core.smc import (
     BoundaryLayer,
     LayerKind,
     LinearSpringModel,
@@ -22,8 +22,9 @@ from firmware_py.smc import (
     SlidingGains,
     SlidingModeLaw,
 )
-from plant_emulator.road import PaperSineRoad
-from plant_emulator.seat import SeatParams, base_motion_grid, rk4_hold
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics.road import PaperSineRoad
+from plant_emulator.physics.seat import SeatParams, base_motion_grid, rk4_hold
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,7 +42,7 @@ class PaperCase:
     initial_velocity_mps: float = 1.0  # section 8
     base_amplitude_m: float = 0.3  # section 7: A
     duration_s: float = 10.0
-    period_s: float = 1e-3  # section 8: 1 kHz
+    period_s: float = CONTROL_PERIOD_S  # section 8: 1 kHz, the firmware's own period
     substeps: int = 10  # RK4 steps per control period (0.1 ms)
     sprung_estimate_rule: str = "paper"
 

@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from firmware_py.comfort import wk_weighting  # noqa: E402
-from firmware_py.timing import CONTROL_PERIOD_S  # noqa: E402
+from firmware_py.fieldlog.comfort import wk_weighting  # noqa: E402
+from firmware_py.runtime.timing import CONTROL_PERIOD_S  # noqa: E402
 
 
 def time_traces(cols: dict[str, np.ndarray], path: Path, title: str) -> Path:

@@ -13,15 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firmware_py import comfort
-from firmware_py.errors import require, require_finite_positive
-from firmware_py.frames import Mode
-from firmware_py.signals import Measurements
-from firmware_py.timing import CONTROL_PERIOD_S
-from plant_emulator import road as roads
-from plant_emulator.model import Plant, PlantParams, PlantTruth
-from plant_emulator.sensors import SensorParams, measure
-from plant_emulator.truck import TruckParams
+from firmware_py.core.errors import require, require_finite_positive
+from firmware_py.core.signals import Measurements, Mode
+from firmware_py.fieldlog import comfort
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics import road as roads
+from plant_emulator.physics.model import Plant, PlantParams, PlantTruth
+from plant_emulator.physics.sensors import SensorParams, measure
+from plant_emulator.physics.truck import TruckParams
 
 ROAD_KINDS = ("iso", "paper_sine", "bump", "pothole", "flat")
 REFERENCES = ("isolation", "paper_sine")
@@ -150,7 +149,8 @@ class PlantBench:
         n = scenario.steps
         t = np.arange(n + 1) * CONTROL_PERIOD_S
         self.road = np.column_stack(scenario.build_road().sample(t))
-        self.plant = Plant(self.params, road_at_start=tuple(self.road[0]))
+        self.plant = Plant(self.params, period_s=CONTROL_PERIOD_S,
+                           road_at_start=tuple(self.road[0]))
         self.log = TruthLog(n)
         self.step_index = 0
         self.endstop_hits = 0

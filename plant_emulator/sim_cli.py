@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_py.errors import SeatError
+from firmware_py.core.errors import SeatError
 from plant_emulator import closed_loop_cli
 
 
@@ -45,9 +45,9 @@ def _add_paper(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from firmware_py.smc import MassBounds, SlidingGains
+    from firmware_py.core.smc import MassBounds, SlidingGains
     from plant_emulator.paper import PaperCase, markdown_table, run_paper
-    from plant_emulator.seat import SeatParams
+    from plant_emulator.physics.seat import SeatParams
 
     case = PaperCase(
         seat=SeatParams(mass_kg=args.mass, spring_n_per_m=args.spring),

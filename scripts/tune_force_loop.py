@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The force-loop tuning sweep behind firmware_py/force_loop.py's defaults (docs/TUNING.md).
+"""The force-loop tuning sweep behind firmware_py/core/force_loop.py's defaults (docs/TUNING.md).
 
 Runs SMC+QFT in isolation on ISO 8608 class C at 60 km/h, 75 kg, for several pressure-loop
 bandwidths, spool-lag compensation gains, stroke-rate filter corners and feed-forward
@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
-from firmware_py.controllers import ControllerKind
-from firmware_py.estimator import EstimatorParams
-from firmware_py.force_loop import ForceLoopParams
+from firmware_py.core.controllers import ControllerKind
+from firmware_py.core.estimator import EstimatorParams
+from firmware_py.core.force_loop import ForceLoopParams
 from plant_emulator.closed_loop import controller_config, run_closed_loop
 from plant_emulator.scenario import Scenario
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant_emulator import bench
+from plant_emulator import jitter as bench
 
 CYCLICTEST_HIST = """\
 # /dev/cpu_dma_latency set to 0us

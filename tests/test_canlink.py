@@ -22,11 +22,12 @@ from typing import Any
 import can
 import pytest
 
-from firmware_py import canlink, frames
-from firmware_py.canlink import CanLink, open_bus
-from firmware_py.e2e import E2EStatus
-from firmware_py.errors import CanLinkError, ConfigError
-from firmware_py.frames import (
+from firmware_py.core.errors import CanLinkError, ConfigError
+from firmware_py.core.signals import Measurements, Mode
+from firmware_py.link import canlink
+from firmware_py.link import codec as frames
+from firmware_py.link.canlink import CanLink, open_bus
+from firmware_py.link.codec import (
     CTRL_STATUS,
     ECU_RX_NAMES,
     HIL_SYNC,
@@ -36,11 +37,10 @@ from firmware_py.frames import (
     SPOOL_CMD,
     FrameCodec,
     FrameEncodeError,
-    Mode,
     SensorAssembler,
     load_database,
 )
-from firmware_py.signals import Measurements
+from firmware_py.link.e2e import E2EStatus
 
 REPO = Path(__file__).resolve().parents[1]
 CODEC = FrameCodec(load_database())
@@ -375,7 +375,7 @@ def test_only_canlink_imports_can() -> None:
                          and node.level == 0 else [])
                 if any(n == "can" or n.startswith("can.") for n in names):
                     offenders.append(str(path.relative_to(REPO)))
-    assert offenders == ["firmware_py/canlink.py"]
+    assert offenders == ["firmware_py/link/canlink.py"]
 
 
 # --- across two processes over udp_multicast in a private network namespace ------------------

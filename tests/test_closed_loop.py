@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.controllers import ControllerKind
-from firmware_py.safety import SafetyParams
+from firmware_py.core.controllers import ControllerKind
+from firmware_py.core.safety import SafetyParams
 from plant_emulator.closed_loop import run_closed_loop
+from plant_emulator.physics.sensors import SensorParams
 from plant_emulator.scenario import Scenario
-from plant_emulator.sensors import SensorParams
 from plant_emulator.sim_cli import main
 
 ROAD = Scenario(road="iso", road_class="C", speed_kmh=60.0, duration_s=6.0)

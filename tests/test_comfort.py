@@ -1,4 +1,4 @@
-"""ISO 2631-1 Wk weighting, digital filter and metrics (firmware_py/comfort.py)."""
+"""ISO 2631-1 Wk weighting, digital filter and metrics (firmware_py/fieldlog/comfort.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import scipy.signal as ss
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.comfort import (
+from firmware_py.core.errors import ConfigError
+from firmware_py.fieldlog.comfort import (
     COMFORT_BAND_LABELS,
     ComfortAccumulator,
     WkFilter,
@@ -24,7 +25,6 @@ from firmware_py.comfort import (
     wk_filter,
     wk_weighting,
 )
-from firmware_py.errors import ConfigError
 
 FS = 1000.0
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.config import load_config, parse_config
-from firmware_py.controllers import ControllerKind, IsolationReference, SineReference
-from firmware_py.errors import ConfigError
+from firmware_py.core.controllers import ControllerKind, IsolationReference, SineReference
+from firmware_py.core.errors import ConfigError
+from firmware_py.runtime.config import load_config, parse_config
 
 
 def test_empty_document_is_all_defaults() -> None:

@@ -9,8 +9,9 @@ from typing import Any
 import cantools
 import pytest
 
-from firmware_py import frames
-from firmware_py.frames import FaultCode, Mode, load_database, worst_case_frame_bits
+from firmware_py.core.signals import FaultCode, Mode
+from firmware_py.link import codec as frames
+from firmware_py.link.codec import load_database, worst_case_frame_bits
 
 REPO = Path(__file__).resolve().parents[1]
 DBC = REPO / "dbc" / "seat.dbc"

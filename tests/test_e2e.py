@@ -6,14 +6,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from firmware_py.e2e import (
+from firmware_py.core.errors import ConfigError
+from firmware_py.link.e2e import (
     E2EReceiver,
     E2EStatus,
     crc8_sae_j1850,
     e2e_p1_crc,
     next_counter,
 )
-from firmware_py.errors import ConfigError
 
 OK = E2EStatus.OK
 REP = E2EStatus.REPEATED

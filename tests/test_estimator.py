@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.errors import ConfigError
-from firmware_py.estimator import Estimator, EstimatorParams
-from firmware_py.signals import Measurements
+from firmware_py.core.errors import ConfigError
+from firmware_py.core.estimator import Estimator, EstimatorParams
+from firmware_py.core.signals import Measurements
 
 DT = 1e-3
 

@@ -17,12 +17,13 @@ import numpy as np
 import pytest
 from hil_util import Sleep, Start, Wait, hil_skip_reason, run_hil
 
-from firmware_py import comfort, fieldlog
-from firmware_py.frames import FrameCodec, load_database
-from firmware_py.signals import Measurements
+from firmware_py.core.signals import Measurements
+from firmware_py.fieldlog import cli as fieldlog
+from firmware_py.fieldlog import comfort
+from firmware_py.link.codec import FrameCodec, load_database
 
 CODEC = FrameCodec(load_database())
-DBC = Path(fieldlog.__file__).parent / "data" / "seat.dbc"
+DBC = Path(__file__).resolve().parents[1] / "dbc" / "seat.dbc"
 
 
 def sensor_frames(n: int, accel_amp: float = 1.0, f_hz: float = 4.0) -> list[tuple[int, bytes]]:

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.errors import ConfigError
-from firmware_py.force_loop import ForceLoop, ForceLoopParams, ValveModel
-from plant_emulator.hydraulics import HydraulicParams, orifice_flow
+from firmware_py.core.errors import ConfigError
+from firmware_py.core.force_loop import ForceLoop, ForceLoopParams, ValveModel
+from plant_emulator.physics.hydraulics import HydraulicParams, orifice_flow
 
 VALVE = ValveModel()
 PLANT = HydraulicParams()

@@ -8,26 +8,24 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py import frames
-from firmware_py.e2e import e2e_p1_crc
-from firmware_py.errors import ConfigError, SeatError
-from firmware_py.frames import (
+from firmware_py.core.errors import ConfigError, SeatError
+from firmware_py.core.signals import FaultCode, Measurements, Mode
+from firmware_py.link import codec as frames
+from firmware_py.link.codec import (
     CTRL_STATUS,
     HIL_SYNC,
     SENSORS_A,
     SENSORS_B,
     SPOOL_CMD,
     DecodedFrame,
-    FaultCode,
     FrameCodec,
     FrameEncodeError,
-    Mode,
     RejectedFrame,
     RejectReason,
     SensorAssembler,
     load_database,
 )
-from firmware_py.signals import Measurements
+from firmware_py.link.e2e import e2e_p1_crc
 
 DB = load_database()
 CODEC = FrameCodec(DB)

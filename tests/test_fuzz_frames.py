@@ -2,7 +2,7 @@
 
 Raw frames (random identifiers, lengths, payloads, counters, CRCs; CRC-valid random payloads;
 replays; bursts; silence) go through `CanLink` (filter, decode, E2E) into `ControllerApp`,
-one list of frames per 1 ms cycle, exactly as `firmware_py.main` drains them. The properties:
+one list of frames per 1 ms cycle, exactly as `firmware_py.runtime.cli` drains them. The properties:
 
 * nothing raises; every command is finite and within +-spool_limit_m; outside control
   (INIT, SAFE) it moves by at most ramp_rate * dt per cycle;
@@ -22,19 +22,18 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firmware_py.app import ControllerApp, CycleOutput
-from firmware_py.canlink import CanLink
-from firmware_py.e2e import e2e_p1_crc
-from firmware_py.frames import (
+from firmware_py.core.safety import SafetyParams
+from firmware_py.core.signals import Measurements, Mode, SensorReading
+from firmware_py.link.canlink import CanLink
+from firmware_py.link.codec import (
     ECU_RX_NAMES,
     SENSORS_A,
     SENSORS_B,
     FrameCodec,
-    Mode,
-    SensorReading,
     load_database,
 )
-from firmware_py.safety import SafetyParams
-from firmware_py.signals import Measurements
+from firmware_py.link.e2e import e2e_p1_crc
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 CODEC = FrameCodec(load_database())
 ID_A, ID_B = CODEC.frame_id(SENSORS_A), CODEC.frame_id(SENSORS_B)
@@ -76,7 +75,7 @@ class Rig:
     def new(cls) -> Rig:
         bus = ListBus()
         link = CanLink(bus, CODEC, ECU_RX_NAMES)
-        return cls(bus, link, ControllerApp(safety=P))
+        return cls(bus, link, ControllerApp(safety=P, period_s=CONTROL_PERIOD_S))
 
     def plant_frames(self) -> list[tuple[int, bytes]]:
         """This step's A and B, a plausible reading with a perfect spool (x_v = command)."""
@@ -234,7 +233,7 @@ def test_invalid_data_reaches_safe_in_time_and_valid_data_recovers(data: st.Data
 def test_readings_with_nan_inf_and_wild_values_never_leave_the_limits(
         values: list[tuple[float, int, int]]) -> None:
     """The in-process path (`on_reading`) has no codec to saturate: NaN, inf, 1e308."""
-    app = ControllerApp(safety=P)
+    app = ControllerApp(safety=P, period_s=CONTROL_PERIOD_S)
     before = None
     base = Measurements(0.0, 0.0, 0.0, 0.0, 0.0)
     for i, (value, field, step) in enumerate(values):

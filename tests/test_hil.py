@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.controllers import ControllerKind
+from firmware_py.core.controllers import ControllerKind
 from plant_emulator.closed_loop import run_closed_loop
 from plant_emulator.hil import NETNS_SETUP, UDP_SPEC
 from plant_emulator.hil import main as hil_main

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.errors import ConfigError
-from plant_emulator import hydraulics as hyd
-from plant_emulator.hydraulics import HydraulicParams
+from firmware_py.core.errors import ConfigError
+from plant_emulator.physics import hydraulics as hyd
+from plant_emulator.physics.hydraulics import HydraulicParams
 
 # Round numbers so that eq. 3 can be worked by hand: C_d w = 1e-3 m, P_s = 10 MPa,
 # rho = 800 kg/m^3, so sqrt(8 MPa / rho) = 100 m/s and sqrt(18 MPa / rho) = 150 m/s.

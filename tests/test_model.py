@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.errors import ConfigError
-from plant_emulator import hydraulics as hyd
-from plant_emulator import model, truck
-from plant_emulator.hydraulics import HydraulicParams
-from plant_emulator.model import (
+from firmware_py.core.errors import ConfigError
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics import hydraulics as hyd
+from plant_emulator.physics import model, truck
+from plant_emulator.physics.hydraulics import HydraulicParams
+from plant_emulator.physics.model import (
     NUM_STATES,
     P_L,
     V_H,
@@ -52,7 +53,7 @@ def test_static_equilibrium_is_a_fixed_point():
     for params in (ACTIVE, PASSIVE):
         dx = model.derivatives(0.0, np.zeros(NUM_STATES), (0.0, *ZERO_ROAD), params)
         assert np.all(dx == 0.0)
-    plant = Plant(ACTIVE)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     for _ in range(100):
         plant.step(0.0, ZERO_ROAD)
     assert np.all(plant.state == 0.0)
@@ -78,7 +79,7 @@ def test_truck_is_passive_after_a_bump(params):
     The closed-valve case also checks that eq. 2's stroke-rate term and F_af = A P_L have
     consistent signs: with either sign flipped the oil column would create energy.
     """
-    plant = Plant(params)
+    plant = Plant(params, period_s=CONTROL_PERIOD_S)
     energies = []
     for k in range(3000):
         plant.step(0.0, bump_on_track_1)
@@ -91,7 +92,7 @@ def test_truck_is_passive_after_a_bump(params):
 
 
 def test_positive_spool_raises_pressure_and_the_seat():
-    plant = Plant(ACTIVE)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     plant.step(1e-3, ZERO_ROAD)
     first = plant.truth()
     assert first.x_v_m > 0.0 and first.P_L_pa > 0.0 and first.actuator_force_n > 0.0
@@ -104,7 +105,7 @@ def test_positive_spool_raises_pressure_and_the_seat():
 
 
 def test_bypassed_actuator_makes_no_force():
-    plant = Plant(PASSIVE)
+    plant = Plant(PASSIVE, period_s=CONTROL_PERIOD_S)
     for _ in range(200):
         plant.step(5e-3, ZERO_ROAD)
     t = plant.truth()
@@ -114,7 +115,7 @@ def test_bypassed_actuator_makes_no_force():
 
 
 def test_bypass_can_be_opened_and_closed_at_run_time():
-    plant = Plant(ACTIVE)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     assert not plant.is_bypassed
     for _ in range(20):
         plant.step(2e-3, ZERO_ROAD)
@@ -135,7 +136,7 @@ def test_bypass_can_be_opened_and_closed_at_run_time():
 def test_hard_driving_stays_within_the_end_stops_and_counts_hits():
     params = ACTIVE
     limit = params.hydraulics.stroke_limit_m
-    plant = Plant(params)
+    plant = Plant(params, period_s=CONTROL_PERIOD_S)
     strokes, engaged = [], []
     for k in range(2000):
         # full spool, reversing every 0.5 s, on a rough road
@@ -156,7 +157,7 @@ def test_hard_driving_stays_within_the_end_stops_and_counts_hits():
 def test_spool_never_passes_its_limit_even_underdamped():
     hp = HydraulicParams(spool_model="second_order", spool_natural_frequency_rad_per_s=800.0,
                          spool_damping_ratio=0.2)  # fmt: skip
-    plant = Plant(PlantParams(hydraulics=hp))
+    plant = Plant(PlantParams(hydraulics=hp), period_s=CONTROL_PERIOD_S)
     limit = hp.spool_limit_m
     peak = 0.0
     for k in range(300):
@@ -164,13 +165,14 @@ def test_spool_never_passes_its_limit_even_underdamped():
         peak = max(peak, abs(plant.truth().x_v_m))
     assert peak == pytest.approx(limit, abs=1e-12)
     # not teleported: after one 1 ms period from rest the first-order spool is still on its way
-    plant = Plant(ACTIVE)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     plant.step(1.0, ZERO_ROAD)
     assert 0.0 < plant.truth().x_v_m < 0.5 * ACTIVE.hydraulics.spool_limit_m
 
 
 def _seat_accel_rms(dt_internal_s: float) -> tuple[float, Plant]:
-    plant = Plant(ACTIVE, dt_internal_s=dt_internal_s, road_at_start=sine_and_bump(0.0))
+    plant = Plant(ACTIVE, dt_internal_s=dt_internal_s, road_at_start=sine_and_bump(0.0),
+                  period_s=CONTROL_PERIOD_S)
     acc = []
     for k in range(2000):
         plant.step(spool_pattern(k * 1e-3), sine_and_bump)
@@ -201,7 +203,7 @@ def test_violent_road_is_refined_and_stays_accurate():
 
     results = []
     for dt in (model.DEFAULT_DT_INTERNAL_S, 1e-5):
-        plant = Plant(PASSIVE, dt_internal_s=dt)
+        plant = Plant(PASSIVE, dt_internal_s=dt, period_s=CONTROL_PERIOD_S)
         peak = 0.0
         for _ in range(300):
             plant.step(0.0, sharp)
@@ -214,7 +216,7 @@ def test_violent_road_is_refined_and_stays_accurate():
 
 
 def test_road_function_and_road_values_give_the_same_run():
-    a, b = Plant(ACTIVE), Plant(ACTIVE)
+    a, b = Plant(ACTIVE, period_s=CONTROL_PERIOD_S), Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     for k in range(300):
         t_end = (k + 1) * 1e-3
         a.step(1e-3, sine_and_bump)
@@ -223,7 +225,7 @@ def test_road_function_and_road_values_give_the_same_run():
 
 
 def test_reset_reproduces_the_run_and_time_does_not_drift():
-    plant = Plant(ACTIVE)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     for _ in range(1000):
         plant.step(1e-3, sine_and_bump)
     first = plant.state
@@ -236,7 +238,7 @@ def test_reset_reproduces_the_run_and_time_does_not_drift():
 
 
 def test_truth_accelerations_agree_with_the_derivatives():
-    plant = Plant(ACTIVE)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     for k in range(150):
         plant.step(spool_pattern(k * 1e-3), sine_and_bump)
     t = plant.truth()
@@ -253,10 +255,10 @@ def test_truth_accelerations_agree_with_the_derivatives():
 
 def test_bad_inputs_raise_config_errors_naming_the_field():
     with pytest.raises(ConfigError, match="dt_internal_s"):
-        Plant(ACTIVE, dt_internal_s=0.0)
+        Plant(ACTIVE, dt_internal_s=0.0, period_s=CONTROL_PERIOD_S)
     with pytest.raises(ConfigError, match="x0"):
-        Plant(ACTIVE, x0=[0.0] * 3)
-    plant = Plant(ACTIVE)
+        Plant(ACTIVE, x0=[0.0] * 3, period_s=CONTROL_PERIOD_S)
+    plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
     with pytest.raises(ConfigError, match="spool_command_m"):
         plant.step(math.nan, ZERO_ROAD)
     with pytest.raises(ConfigError, match="period_s"):

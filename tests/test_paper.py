@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.smc import LayerKind
+from firmware_py.core.smc import LayerKind
 from plant_emulator.paper import PaperCase, metrics, run_paper, simulate
-from plant_emulator.road import paper_base_motion
-from plant_emulator.seat import SeatParams, base_motion_grid, rk4_hold
+from plant_emulator.physics.road import paper_base_motion
+from plant_emulator.physics.seat import SeatParams, base_motion_grid, rk4_hold
 from plant_emulator.sim_cli import main
 
 

@@ -1,4 +1,4 @@
-"""Road inputs: paper sine, ISO 8608 profiles, bump, pothole (plant_emulator/road.py)."""
+"""Road inputs: paper sine, ISO 8608 profiles, bump, pothole (plant_emulator/physics/road.py)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import scipy.signal as ss
 
-from firmware_py.errors import ConfigError
-from plant_emulator.road import (
+from firmware_py.core.errors import ConfigError
+from plant_emulator.physics.road import (
     ISO8608_GD0_M3,
     Bump,
     CompositeRoad,

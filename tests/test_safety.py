@@ -8,11 +8,11 @@ import math
 import pytest
 
 from firmware_py.app import ControllerApp
-from firmware_py.controllers import ControllerConfig, SineReference
-from firmware_py.errors import ConfigError
-from firmware_py.frames import FaultCode, Mode, SensorReading
-from firmware_py.safety import SafetyMonitor, SafetyParams
-from firmware_py.signals import Measurements
+from firmware_py.core.controllers import ControllerConfig, SineReference
+from firmware_py.core.errors import ConfigError
+from firmware_py.core.safety import SafetyMonitor, SafetyParams
+from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 P = SafetyParams()
 DT = 0.001
@@ -28,7 +28,7 @@ class Bench:
     """An app with a perfect spool (x_v = last command) and a small floor vibration."""
 
     def __init__(self, params: SafetyParams = P) -> None:
-        self.app = ControllerApp(safety=params)
+        self.app = ControllerApp(safety=params, period_s=CONTROL_PERIOD_S)
         self.step = 0
         self.last = None
 
@@ -175,7 +175,7 @@ def test_recovery_needs_recover_good_cycles_and_resets_the_law() -> None:
 
 
 def test_entering_safe_ramps_the_command_at_the_stated_rate() -> None:
-    mon = SafetyMonitor()
+    mon = SafetyMonitor(period_s=CONTROL_PERIOD_S)
     mon.mode = Mode.ACTIVE
     d = mon.decide(True, FaultCode.NONE)
     mon.limit(P.spool_limit_m, d, DT)
@@ -254,7 +254,7 @@ SINE = SineReference(0.05, 0.5)
 
 def sine_bench() -> Bench:
     b = Bench()
-    b.app = ControllerApp(ControllerConfig(reference=SINE))
+    b.app = ControllerApp(ControllerConfig(reference=SINE), period_s=CONTROL_PERIOD_S)
     return b
 
 

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.errors import ConfigError
-from firmware_py.signals import Measurements
-from plant_emulator.model import PlantTruth
-from plant_emulator.sensors import ChannelParams, SensorParams, measure, read_channel
+from firmware_py.core.errors import ConfigError
+from firmware_py.core.signals import Measurements
+from plant_emulator.physics.model import PlantTruth
+from plant_emulator.physics.sensors import ChannelParams, SensorParams, measure, read_channel
 
 DEFAULT = SensorParams()
 IDEAL = SensorParams.ideal()

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.errors import ConfigError
-from firmware_py.smc import (
+from firmware_py.core.errors import ConfigError
+from firmware_py.core.smc import (
     BoundaryLayer,
     LayerKind,
     LinearSpringModel,

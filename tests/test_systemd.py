@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from firmware_py.config import FirmwareConfig, LoopConfig, load_config
-from firmware_py.safety import SafetyParams
+from firmware_py.core.safety import SafetyParams
+from firmware_py.runtime.config import FirmwareConfig, LoopConfig, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 UNITS = ROOT / "systemd"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from firmware_py.timing import RateKeeper, setup_realtime
+from firmware_py.runtime.timing import RateKeeper, setup_realtime
 
 
 class FakeClock:

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.errors import ConfigError
-from plant_emulator import truck
-from plant_emulator.truck import (
+from firmware_py.core.errors import ConfigError
+from plant_emulator.physics import truck
+from plant_emulator.physics.truck import (
     OMEGA_S,
     OMEGA_U,
     THETA_S,

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_py.errors import require, require_finite_positive
+from firmware_py.core.errors import require, require_finite_positive
 
 
 @dataclass(frozen=True, slots=True)

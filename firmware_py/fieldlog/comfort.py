@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_py.errors import ConfigError, require, require_finite, require_finite_positive
+from firmware_py.core.errors import ConfigError, require, require_finite, require_finite_positive
 
 __all__ = [
     "COMFORT_BAND_LABELS",

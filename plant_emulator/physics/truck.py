@@ -38,7 +38,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
-from firmware_py.errors import require_finite_positive
+from firmware_py.core.errors import require_finite_positive
 
 # Mechanical state layout (the first 10 entries of model's state vector).
 X_S, V_S, THETA_S, OMEGA_S, X_U, V_U, THETA_U, OMEGA_U, X_H, V_H = range(10)

@@ -37,7 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-PERIOD_US = 1000  # the 1 kHz loop (firmware_py.timing.CONTROL_PERIOD_NS)
+from firmware_py.runtime.timing import CONTROL_PERIOD_NS
+
+PERIOD_US = CONTROL_PERIOD_NS // 1000
 PERCENTILES = (50.0, 90.0, 99.0, 99.9)
 DEFAULT_BUS = "udp_multicast:239.74.163.2"
 HISTOGRAM_LIMIT_US = 10_000  # cyclictest -h: samples above land in its overflow count
@@ -91,7 +93,7 @@ def rate_at_least(counts: np.ndarray, overflows: int, limit_us: int) -> tuple[in
 
 
 def missed_deadlines(deadline_ns: np.ndarray, sent_ns: np.ndarray,
-                     period_ns: int = PERIOD_US * 1000) -> np.ndarray:
+                     period_ns: int = CONTROL_PERIOD_NS) -> np.ndarray:
     """Per cycle: True when the command went out after the cycle's period ended."""
     return np.asarray(sent_ns) > np.asarray(deadline_ns) + period_ns
 

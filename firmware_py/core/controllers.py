@@ -8,7 +8,7 @@ command and diagnostics:
 * passive: the actuator is bypassed (the bench/plant opens its bypass); the command is 0.
 * skyhook: F_d = -c_sky x_h' (the usual industry baseline), through the same estimator and
   force loop.
-* smc, smc_fixed, smc_qft: the paper's law (firmware_py.smc) on the truck seat, with the seat
+* smc, smc_fixed, smc_qft: the paper's law (firmware_py.core.smc) on the truck seat, with the seat
   model below supplying f_es and F, through the same estimator and force loop.
 
 References: the paper's x_hd = B sin(omega_d t), and isolation x_hd = 0 (absolute seat
@@ -21,11 +21,11 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
-from firmware_py.errors import ConfigError, require, require_finite, require_finite_positive
-from firmware_py.estimator import Estimator, EstimatorParams, SeatStateEstimate
-from firmware_py.force_loop import ForceLoop, ForceLoopParams, ValveModel
-from firmware_py.signals import Measurements
-from firmware_py.smc import (
+from firmware_py.core.errors import ConfigError, require, require_finite, require_finite_positive
+from firmware_py.core.estimator import Estimator, EstimatorParams, SeatStateEstimate
+from firmware_py.core.force_loop import ForceLoop, ForceLoopParams, ValveModel
+from firmware_py.core.signals import Measurements
+from firmware_py.core.smc import (
     BoundaryLayer,
     LayerKind,
     MassBounds,

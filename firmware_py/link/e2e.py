@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import enum
 
-from .errors import require
+from firmware_py.core.errors import require
 
 CRC8_SAE_J1850_POLY = 0x1D
 CRC8_SAE_J1850_INIT = 0xFF

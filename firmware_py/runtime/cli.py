@@ -10,7 +10,7 @@ Modes (`[loop] mode`, or --mode):
   is one period later on the same grid.
 * realtime, wake = "deadline": sleep to each absolute deadline (clock_nanosleep, optional
   spin), drain what has arrived without blocking, run one cycle. Overrun policy: skip (see
-  firmware_py.timing).
+  firmware_py.runtime.timing).
 * lockstep: the plant is the time master; each complete reading is one step and is answered
   at once; no clock is involved, so a HIL run gives the same numbers on any machine.
 
@@ -36,14 +36,25 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from firmware_py.app import ControllerApp, CycleOutput
-from firmware_py.config import FirmwareConfig, load_config
-from firmware_py.errors import SeatError
-from firmware_py.frames import ECU_RX_NAMES, HIL_SYNC, FaultCode, FrameCodec, Mode, load_database
-from firmware_py.sdnotify import Notifier
-from firmware_py.timing import CONTROL_PERIOD_NS, RateKeeper, setup_realtime
+from firmware_py.core.errors import SeatError
+from firmware_py.core.signals import FaultCode, Mode
+from firmware_py.link.codec import (
+    ECU_RX_NAMES,
+    HIL_SYNC,
+    FrameCodec,
+    load_database,
+)
+from firmware_py.runtime.config import FirmwareConfig, load_config
+from firmware_py.runtime.sdnotify import Notifier
+from firmware_py.runtime.timing import (
+    CONTROL_PERIOD_NS,
+    CONTROL_PERIOD_S,
+    RateKeeper,
+    setup_realtime,
+)
 
 if TYPE_CHECKING:  # typing only: `can` is imported by canlink alone, at run time
-    from firmware_py.canlink import CanLink
+    from firmware_py.link.canlink import CanLink
 
 MAX_RECORDED_CYCLES = 1 << 22  # ~70 min at 1 kHz of compute-time samples, preallocated
 GRID_READINGS = 200  # readings observed to place the deadline grid on the plant's (--align-us)
@@ -57,7 +68,7 @@ class Loop:
     def __init__(self, config: FirmwareConfig, link: CanLink, record: int = MAX_RECORDED_CYCLES):
         self.config = config
         self.link = link
-        self.app = ControllerApp(config.controller, config.safety)
+        self.app = ControllerApp(config.controller, config.safety, period_s=CONTROL_PERIOD_S)
         self.running = True
         self.compute_ns = np.zeros(min(record, MAX_RECORDED_CYCLES), dtype=np.int64)
         self.wakeup_ns = np.zeros_like(self.compute_ns)
@@ -329,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         cfg = _apply_overrides(load_config(args.config), args)
-        from firmware_py.canlink import CanLink
+        from firmware_py.link.canlink import CanLink
 
         link = CanLink.open(cfg.bus, FrameCodec(load_database()), ECU_RX_NAMES)
     except SeatError as err:

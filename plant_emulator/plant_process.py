@@ -30,22 +30,27 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from firmware_py.errors import SeatError
-from firmware_py.frames import (
+from firmware_py.core.errors import SeatError
+from firmware_py.core.signals import Mode
+from firmware_py.link.codec import (
     PLANT_RX_NAMES,
     SPOOL_CMD,
     DecodedFrame,
     FrameCodec,
-    Mode,
     decode_command,
     load_database,
 )
-from firmware_py.timing import CONTROL_PERIOD_NS, CONTROL_PERIOD_S, RateKeeper, setup_realtime
+from firmware_py.runtime.timing import (
+    CONTROL_PERIOD_NS,
+    CONTROL_PERIOD_S,
+    RateKeeper,
+    setup_realtime,
+)
 from plant_emulator.faults import FaultInjector, add_fault_arguments, faults_from_args
 from plant_emulator.scenario import PASSIVE_MODES, PlantBench, Scenario
 
 if TYPE_CHECKING:  # typing only: `can` is imported by canlink alone, at run time
-    from firmware_py.canlink import CanLink
+    from firmware_py.link.canlink import CanLink
 
 SYNC_EVERY_STEPS = 100  # SEAT_HIL_SYNC at 100 ms
 
@@ -213,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                             duration_s=args.duration, driver_mass_kg=args.driver_mass,
                             seed=args.seed, reference=args.reference)
         faults = faults_from_args(args)
-        from firmware_py.canlink import CanLink
+        from firmware_py.link.canlink import CanLink
 
         link = CanLink.open(args.bus, FrameCodec(load_database()), PLANT_RX_NAMES)
     except SeatError as err:

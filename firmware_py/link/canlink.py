@@ -1,7 +1,7 @@
 """The CAN link: THE ONLY MODULE OF THE PROJECT THAT IMPORTS `can` (python-can).
 
 `open_bus(spec)` opens a python-can bus from a short spec; `CanLink` wraps it with the frame
-codec of `firmware_py.frames`, E2E receivers per received message, id filtering and counters.
+codec of `firmware_py.link.codec`, E2E receivers per received message, id filtering and counters.
 Everything above this module sees checked, decoded frames.
 
 Specs:
@@ -39,9 +39,10 @@ from typing import Any
 
 import can
 
-from .e2e import E2EReceiver, E2EStatus
-from .errors import CanLinkError, ConfigError
-from .frames import (
+from firmware_py.core.errors import CanLinkError, ConfigError
+from firmware_py.core.signals import Measurements
+
+from .codec import (
     CTRL_STATUS,
     HIL_SYNC,
     SENSORS_A,
@@ -56,7 +57,7 @@ from .frames import (
     status_signals,
     sync_signals,
 )
-from .signals import Measurements
+from .e2e import E2EReceiver, E2EStatus
 
 #: python-can's IPv4 default group for udp_multicast (its default is an IPv6 group, which the
 #: loopback route of a private network namespace does not cover).

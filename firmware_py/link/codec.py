@@ -1,8 +1,8 @@
 """DBC-driven frame encoding and decoding with E2E protection (pure: imports cantools, never `can`).
 
 The contract is `dbc/seat.dbc` (shipped as `firmware_py/data/seat.dbc`); docs/CAN.md has the
-frame table. Every message carries the E2E profile 1 header of `firmware_py.e2e`: CRC in byte 0,
-alive counter in the low nibble of byte 1, data id = frame identifier.
+frame table. Every message carries the E2E profile 1 header of `firmware_py.link.e2e`: CRC in
+byte 0, alive counter in the low nibble of byte 1, data id = frame identifier.
 
 * `FrameCodec.encode` fills Counter and CRC and encodes with cantools `strict=True`: a missing,
   unknown or out-of-range signal raises `FrameEncodeError` naming message, signal, limit and value.
@@ -29,9 +29,10 @@ from typing import Any
 import cantools
 import cantools.database
 
+from firmware_py.core.errors import ConfigError, SeatError
+from firmware_py.core.signals import Command, Measurements, SensorReading
+
 from .e2e import COUNTER_MAX, E2EStatus, e2e_p1_crc
-from .errors import ConfigError, SeatError
-from .signals import Command, Measurements
 
 # Message names: the contract the processes code against.
 SPOOL_CMD = "SEAT_SPOOL_CMD"
@@ -63,27 +64,6 @@ class FrameEncodeError(SeatError, ValueError):
     """A frame could not be encoded; the message names message, signal, limit and value."""
 
 
-class Mode(enum.IntEnum):
-    """Controller mode (SEAT_SPOOL_CMD.Mode, SEAT_CTRL_STATUS.Mode; the DBC value table)."""
-
-    INIT = 0
-    ACTIVE = 1
-    DEGRADED = 2
-    SAFE = 3
-
-
-class FaultCode(enum.IntEnum):
-    """SEAT_CTRL_STATUS.FaultCode (the DBC value table)."""
-
-    NONE = 0
-    SENSOR_STALE = 1
-    BAD_CRC = 2
-    BAD_COUNTER = 3
-    OUT_OF_RANGE = 4
-    IMPLAUSIBLE = 5
-    COMMAND_TIMEOUT = 6
-    OVERRUN = 7
-    INTERNAL = 8
 
 
 class RejectReason(enum.Enum):
@@ -543,13 +523,6 @@ def sync_signals(run_id: int, is_lockstep: bool, is_running: bool, scenario_code
 
 
 # --- typed decoding --------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class SensorReading:
-    """One plant step's measurements, from a paired SEAT_SENSORS_A + SEAT_SENSORS_B."""
-
-    measurements: Measurements
-    step: int  # PlantStep of the A frame, 0..65535
-
 
 @dataclass(frozen=True, slots=True)
 class CommandFrame:

@@ -1,4 +1,4 @@
-"""The ECU's sensors: plant truth -> `firmware_py.signals.Measurements`.
+"""The ECU's sensors: plant truth -> `firmware_py.core.signals.Measurements`.
 
 Each channel reads value + bias + white noise, saturates at its symmetric range and is
 quantized to its resolution, in that order (a transducer's output saturates before the
@@ -25,11 +25,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from firmware_py.errors import require, require_finite, require_finite_positive
-from firmware_py.signals import Measurements
+from firmware_py.core.errors import require, require_finite, require_finite_positive
+from firmware_py.core.signals import Measurements
 
 if TYPE_CHECKING:
-    from plant_emulator.model import PlantTruth
+    from plant_emulator.physics.model import PlantTruth
 
 
 @dataclass(frozen=True, slots=True)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_py.errors import require, require_finite_positive
+from firmware_py.core.errors import require, require_finite_positive
 
 
 @dataclass(frozen=True, slots=True)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from firmware_py.errors import require, require_finite, require_finite_positive
+from firmware_py.core.errors import require, require_finite, require_finite_positive
 
 # Hydraulic state layout (relative to the block's start, see model.P_L etc.).
 H_P_L, H_X_V, H_V_V = range(3)

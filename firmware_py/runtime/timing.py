@@ -22,8 +22,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-CONTROL_PERIOD_S = 1e-3  # the 1 kHz loop (paper section 8)
+#: The one period of the project: the 1 kHz control loop (paper section 8), which is also the
+#: plant emulator's step and the sample rate of every log. Everything else derives from it.
 CONTROL_PERIOD_NS = 1_000_000
+CONTROL_PERIOD_S = CONTROL_PERIOD_NS / 1e9
+CONTROL_RATE_HZ = 1e9 / CONTROL_PERIOD_NS
 STATUS_PERIOD_S = 10e-3  # SEAT_CTRL_STATUS cycle time (dbc/seat.dbc)
 HIL_SYNC_PERIOD_S = 100e-3  # SEAT_HIL_SYNC cycle time (dbc/seat.dbc)
 

@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_py.errors import require_finite, require_finite_positive
-from firmware_py.signals import Measurements
+from firmware_py.core.errors import require_finite, require_finite_positive
+from firmware_py.core.signals import Measurements
 
 
 @dataclass(frozen=True, slots=True)

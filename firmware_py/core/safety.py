@@ -38,9 +38,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_py.errors import require, require_finite_positive
-from firmware_py.frames import FaultCode, Mode
-from firmware_py.signals import Measurements
+from firmware_py.core.errors import require, require_finite_positive
+from firmware_py.core.signals import FaultCode, Measurements, Mode
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,10 +58,9 @@ class SafetyParams:
     # Relative seat-to-base speed bound for the rate check. The valve's no-load flow at full
     # spool over the piston area is about 3.2 m/s (docs/SAFETY.md); 5 m/s leaves margin.
     stroke_rate_limit_m_per_s: float = 5.0
-    cycle_period_s: float = 0.001  # firmware_py.timing.CONTROL_PERIOD_S (for the rate check)
     # A channel whose reading repeats its previous bits this many times in a row while
     # controlling is frozen (IMPLAUSIBLE). Every channel's noise exceeds one CAN LSB
-    # (plant_emulator/sensors.py), so 100 equal readings do not happen by chance; 0 = off.
+    # (plant_emulator/physics/sensors.py), so 100 equal readings do not happen by chance; 0 = off.
     frozen_sensor_cycles: int = 100
 
     # a sensor that is implausible again and again (stuck, drifting) must not toggle the seat
@@ -80,7 +78,7 @@ class SafetyParams:
                 "frozen_sensor_cycles", "an integer >= 0 (0: off)", self.frozen_sensor_cycles)
         for name in ("ramp_rate_m_per_s", "spool_limit_m", "stroke_limit_m",
                      "supply_pressure_pa", "spool_tracking_tolerance_m",
-                     "stroke_rate_limit_m_per_s", "cycle_period_s"):
+                     "stroke_rate_limit_m_per_s"):
             require_finite_positive(name, getattr(self, name))
         require(abs(self.safe_command_m) <= self.spool_limit_m, "safe_command_m",
                 f"within +-spool_limit_m ({self.spool_limit_m})", self.safe_command_m)
@@ -101,8 +99,12 @@ class SafetyDecision:
 class SafetyMonitor:
     """Decides each cycle whether the law runs, and limits and ramps what is sent."""
 
-    def __init__(self, params: SafetyParams | None = None) -> None:
+    def __init__(self, params: SafetyParams | None = None, *, period_s: float) -> None:
+        """`period_s`: the cycle period the monitor is evaluated at (its owner's; the rate
+        check turns cycles between readings into seconds with it)."""
+        require_finite_positive("period_s", period_s)
         self.params = params or SafetyParams()
+        self.period_s = period_s
         self.mode = Mode.INIT
         self.fault = FaultCode.NONE
         self.good_streak = 0
@@ -130,7 +132,7 @@ class SafetyMonitor:
         if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
             return FaultCode.OUT_OF_RANGE
         previous_stroke, self._previous_stroke_m = self._previous_stroke_m, meas.stroke_m
-        elapsed_s = self._cycles_since_reading * p.cycle_period_s
+        elapsed_s = self._cycles_since_reading * self.period_s
         self._cycles_since_reading = 0
         if abs(meas.stroke_m) > p.stroke_limit_m or abs(meas.pressure_drop_pa) > (
                 1.1 * p.supply_pressure_pa):

@@ -13,23 +13,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from firmware_py.controllers import (
+from firmware_py.core.controllers import (
     ControllerConfig,
     ControllerKind,
     IsolationReference,
     SeatForceModel,
     SineReference,
 )
-from firmware_py.errors import ConfigError, require
-from firmware_py.estimator import EstimatorParams
-from firmware_py.force_loop import ForceLoopParams, ValveModel
-from firmware_py.safety import SafetyParams
-from firmware_py.smc import MassBounds, SlidingGains
+from firmware_py.core.errors import ConfigError, require
+from firmware_py.core.estimator import EstimatorParams
+from firmware_py.core.force_loop import ForceLoopParams, ValveModel
+from firmware_py.core.safety import SafetyParams
+from firmware_py.core.smc import MassBounds, SlidingGains
 
 
 @dataclass(frozen=True, slots=True)
 class LoopConfig:
-    """How the 1 kHz loop runs (firmware_py.main)."""
+    """How the 1 kHz loop runs (firmware_py.runtime.cli)."""
 
     mode: str = "realtime"  # "realtime" (own deadlines) or "lockstep" (plant is time master)
     wake: str = "frame"  # realtime: "frame" (wake on the sensor frame, deadline as timeout)
@@ -66,7 +66,7 @@ class FirmwareConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     safety: SafetyParams = field(default_factory=SafetyParams)
     loop: LoopConfig = field(default_factory=LoopConfig)
-    log_dir: str | None = None  # field logging (firmware_py.fieldlog); None = off
+    log_dir: str | None = None  # field logging (firmware_py.fieldlog.cli); None = off
 
 
 def _build(cls: type, table: dict[str, Any], where: str) -> Any:

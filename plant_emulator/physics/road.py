@@ -23,7 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from firmware_py.errors import ConfigError, require, require_finite, require_finite_positive
+from firmware_py.core.errors import ConfigError, require, require_finite, require_finite_positive
 
 __all__ = [
     "ISO8608_GD0_M3",

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Protocol
 
-from firmware_py.errors import ConfigError, require, require_finite, require_finite_positive
+from firmware_py.core.errors import ConfigError, require, require_finite, require_finite_positive
 
 # ---------------------------------------------------------------------------------------------
 # Parameters

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark the HIL plant (a benchmark, not a test): wall time per simulated second.
 
-Runs the full plant (truck + hydraulics + end-stops, `plant_emulator.model.Plant`) on a
+Runs the full plant (truck + hydraulics + end-stops, `plant_emulator.physics.model.Plant`) on a
 precomputed two-track sine road with a fixed open-loop spool command pattern, one
 `Plant.step` + `Plant.truth()` per 1 ms control period (and, in a second row, the sensors'
 `measure` too), as the HIL plant process does. Repeats the run and prints percentiles, then
@@ -24,8 +24,9 @@ import time
 
 import numpy as np
 
-from plant_emulator.model import CONTROL_PERIOD_S, DEFAULT_DT_INTERNAL_S, Plant, PlantParams
-from plant_emulator.sensors import SensorParams, measure
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics.model import DEFAULT_DT_INTERNAL_S, Plant, PlantParams
+from plant_emulator.physics.sensors import SensorParams, measure
 
 REQUIRED_WALL_PER_SIM_S = 0.050
 
@@ -67,7 +68,7 @@ def halving_check(dt_internal_s, commands, roads):
     """(rms at dt, rms at dt / 2, relative change, end-stop hits, refined periods)."""
     rms = []
     for dt in (dt_internal_s, 0.5 * dt_internal_s):
-        plant = Plant(PlantParams(), dt_internal_s=dt)
+        plant = Plant(PlantParams(), dt_internal_s=dt, period_s=CONTROL_PERIOD_S)
         _, acc = run_once(plant, commands, roads, False)
         rms.append(float(np.sqrt(np.mean(acc**2))))
         if dt == dt_internal_s:
@@ -104,7 +105,7 @@ def main() -> None:
     commands = spool_commands(n)
 
     t0 = time.perf_counter()
-    plant = Plant(PlantParams(), dt_internal_s=args.dt_internal)
+    plant = Plant(PlantParams(), dt_internal_s=args.dt_internal, period_s=CONTROL_PERIOD_S)
     init_s = time.perf_counter() - t0
 
     rows = []

@@ -43,21 +43,21 @@ from typing import IO, Any
 
 import numpy as np
 
-from firmware_py import comfort
-from firmware_py.errors import SeatError
-from firmware_py.frames import (
+from firmware_py.core.errors import SeatError
+from firmware_py.core.signals import FaultCode, Mode
+from firmware_py.fieldlog import comfort
+from firmware_py.link.codec import (
     CTRL_STATUS,
     SENSORS_A,
     SENSORS_B,
     SPOOL_CMD,
     DecodedFrame,
-    FaultCode,
     FrameCodec,
-    Mode,
     load_database,
 )
+from firmware_py.runtime.timing import CONTROL_RATE_HZ
 
-FS_HZ = 1000.0
+FS_HZ = CONTROL_RATE_HZ  # one sensor reading per plant step
 _LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3,8})#([0-9A-Fa-f]*)\s*$")
 
 
@@ -321,8 +321,8 @@ class Recorder:
 
 
 def record(args: argparse.Namespace) -> int:
-    from firmware_py.canlink import open_bus
-    from firmware_py.config import load_config
+    from firmware_py.link.canlink import open_bus
+    from firmware_py.runtime.config import load_config
 
     bus_spec, log_dir = args.bus, args.dir
     if args.config is not None:
@@ -334,7 +334,7 @@ def record(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     if args.priority is not None:
-        from firmware_py.timing import setup_realtime
+        from firmware_py.runtime.timing import setup_realtime
 
         rt = setup_realtime(args.priority, None, lock_memory=False, freeze_gc=False)
         print(f"seat-log: real-time: {rt.summary()}", file=sys.stderr, flush=True)

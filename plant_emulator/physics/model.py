@@ -59,11 +59,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from firmware_py.errors import ConfigError, require, require_finite_positive
-from plant_emulator import hydraulics as hyd
-from plant_emulator import truck as trk
-from plant_emulator.hydraulics import HydraulicParams
-from plant_emulator.truck import TruckParams
+from firmware_py.core.errors import ConfigError, require, require_finite_positive
+from plant_emulator.physics import hydraulics as hyd
+from plant_emulator.physics import truck as trk
+from plant_emulator.physics.hydraulics import HydraulicParams
+from plant_emulator.physics.truck import TruckParams
 
 X_S = trk.X_S
 V_S = trk.V_S
@@ -85,7 +85,6 @@ STATE_NAMES = (
     "x_h", "v_h", "P_L", "x_v", "v_v",
 )  # fmt: skip
 
-CONTROL_PERIOD_S = 1e-3  # the controller's 1 kHz period (paper section 8: "1 kHz")
 # 0.1 ms: 10 substeps per control period. The fastest dynamics are the pressure state near
 # the supply pressure (a few thousand 1/s at full spool), the tyre dampers (~1200 1/s) and the
 # oil column (~40 Hz); RK4 at 0.1 ms resolves them with a wide margin, and halving it changes
@@ -453,12 +452,19 @@ class Plant:
     def __init__(
         self,
         params: PlantParams | None = None,
+        *,
+        period_s: float,
         dt_internal_s: float = DEFAULT_DT_INTERNAL_S,
         x0: Sequence[float] | None = None,
         road_at_start: RoadSample = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
-        """Raises: ConfigError for a bad dt_internal_s, x0 or road_at_start."""
+        """`period_s`: the control period the plant is stepped by (the caller's: the loop's
+        period lives in firmware_py.runtime.timing, not in the physics).
+
+        Raises: ConfigError for a bad period_s, dt_internal_s, x0 or road_at_start."""
         self.params = params if params is not None else PlantParams()
+        require_finite_positive("period_s", period_s)
+        self.period_s = float(period_s)
         require_finite_positive("dt_internal_s", dt_internal_s)
         require(dt_internal_s <= 1e-3, "dt_internal_s", "<= 1e-3 s (the hydraulics need it)",
                 dt_internal_s)  # fmt: skip
@@ -484,7 +490,7 @@ class Plant:
         """Compile (or load from cache) every kernel the loop uses, on scratch copies."""
         x = np.zeros(NUM_STATES)
         counters = np.zeros(3, dtype=np.int64)
-        _advance(x, 0.0, self._road0.copy(), self._road1.copy(), CONTROL_PERIOD_S, 1,
+        _advance(x, 0.0, self._road0.copy(), self._road1.copy(), self.period_s, 1,
                  self._tp, self._hp, self._bypassed, counters, self._work, self._out)  # fmt: skip
 
     def reset(
@@ -523,14 +529,17 @@ class Plant:
         self,
         spool_command_m: float,
         road: RoadFunction | RoadSample,
-        period_s: float = CONTROL_PERIOD_S,
+        period_s: float | None = None,
     ) -> None:
-        """Advance one control period [s] with the spool command [m] held.
+        """Advance one control period [s] (default: the plant's `period_s`; a shorter one
+        splits a period) with the spool command [m] held.
 
         Raises:
             ConfigError: a non-finite command or period, or a state that became non-finite
                 (dt_internal_s too coarse for the parameters).
         """
+        if period_s is None:
+            period_s = self.period_s
         if period_s != self._period_s:
             require_finite_positive("period_s", period_s)
             self._period_s = period_s
