@@ -1,4 +1,4 @@
-"""The closed loop in one process: the plant bench and exactly the firmware's controller objects.
+"""The closed loop in one process: a plant run and exactly the firmware's controller objects.
 
 Per period n: the sensors are read at t_n; the firmware's `ControllerApp` (the safety
 monitor around estimator -> law -> force loop, the object the 1 kHz loop runs) computes the
@@ -24,7 +24,7 @@ from firmware_py.core.signals import SensorReading
 from firmware_py.core.smc import MassBounds
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 from plant_emulator.physics.sensors import SensorParams
-from plant_emulator.scenario import PASSIVE_MODES, PlantBench, Scenario, quantize_command
+from plant_emulator.scenario import PASSIVE_MODES, PlantRun, Scenario, quantize_command
 
 
 def controller_config(kind: ControllerKind, scenario: Scenario,
@@ -60,20 +60,21 @@ def run_closed_loop(scenario: Scenario, kind: ControllerKind,
     """
     config = config or controller_config(kind, scenario)
     app = ControllerApp(config, safety, period_s=CONTROL_PERIOD_S)
-    bench = PlantBench(scenario, is_bypassed=app.controller.is_bypassed, sensors=sensors)
+    plant_run = PlantRun(scenario, is_bypassed=app.controller.is_bypassed, sensors=sensors)
     n = scenario.steps
     s = np.full(n, np.nan)
     phi = np.full(n, np.nan)
     force = np.full(n, np.nan)
     previous = 0.0
     for i in range(n):
-        app.on_reading(SensorReading(bench.measure(), i % 65536))
+        app.on_reading(SensorReading(plant_run.measure(), i % 65536))
         out = app.cycle()
         if out.diagnostics is not None:
             d = out.diagnostics
             s[i], phi[i], force[i] = d.s, d.phi, d.force_desired_n
         command = quantize_command(out.spool_command_m)
-        bench.apply(command, safe=out.mode in PASSIVE_MODES, previous_command_m=previous,
+        plant_run.apply(command, safe=out.mode in PASSIVE_MODES, previous_command_m=previous,
                     switch_s=command_delay_s)
         previous = command
-    return ClosedLoopResult(scenario, kind, bench.metrics(), bench.log.columns(), s, phi, force)
+    return ClosedLoopResult(scenario, kind, plant_run.metrics(), plant_run.log.columns(), s, phi,
+                            force)

@@ -11,21 +11,12 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from firmware_py.core.controllers import ControllerKind
-from plant_emulator.scenario import REFERENCES, ROAD_KINDS, Scenario
+from plant_emulator.scenario import Scenario, add_scenario_arguments, scenario_from_args
 
 KINDS = [k.value for k in ControllerKind]
 
 
-def _scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", choices=ROAD_KINDS, default="iso",
-                   help="road: ISO 8608 random, the paper's sine, a bump, a pothole, flat")
-    p.add_argument("--road-class", default="C", help="ISO 8608 class A-H")
-    p.add_argument("--speed", type=float, default=60.0, help="vehicle speed [km/h]")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
-    p.add_argument("--driver-mass", type=float, default=75.0, help="driver + seat mass [kg]")
-    p.add_argument("--reference", choices=REFERENCES, default="isolation",
-                   help="isolation (x_hd = 0) or the paper's x_hd = 0.05 sin(pi t)")
-    p.add_argument("--seed", type=int, default=1, help="road seed")
+def _delay_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--command-delay-us", type=float, default=0.0,
                    help="sensor sampling -> new command at the valve (0: lockstep timing; the "
                    "real-time HIL on this machine measures ~570 us)")
@@ -40,7 +31,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     run.add_argument("--controller", choices=KINDS, default="smc_qft")
     run.add_argument("--out", type=Path, required=True)
-    _scenario_args(run)
+    add_scenario_arguments(run)
+    _delay_argument(run)
     run.set_defaults(func=_cmd_run)
 
     sweep = sub.add_parser(
@@ -56,8 +48,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--duration", type=float, default=20.0)
     sweep.add_argument("--seed", type=int, default=1)
     sweep.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    sweep.add_argument("--command-delay-us", type=float, default=0.0,
-                       help="sensor sampling -> new command at the valve (0: lockstep timing)")
+    _delay_argument(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
 
@@ -65,9 +56,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from plant_emulator.closed_loop import run_closed_loop
     from plant_emulator.plots import spectra, time_traces
 
-    scenario = Scenario(road=args.scenario, road_class=args.road_class, speed_kmh=args.speed,
-                        duration_s=args.duration, driver_mass_kg=args.driver_mass,
-                        seed=args.seed, reference=args.reference)
+    scenario = scenario_from_args(args)
     result = run_closed_loop(scenario, ControllerKind(args.controller),
                              command_delay_s=args.command_delay_us * 1e-6)
     args.out.mkdir(parents=True, exist_ok=True)

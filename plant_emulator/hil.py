@@ -29,13 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from firmware_py.core.errors import EXIT_FAILURE, HilError, SeatError, UnavailableError
+from plant_emulator.scenario import add_scenario_arguments, scenario_arguments, scenario_from_args
+
 UDP_SPEC = "udp_multicast:239.74.163.2"
 NETNS_SETUP = ("ip link set lo up && ip link set lo multicast on && "
                "ip route add 224.0.0.0/4 dev lo")
-
-
-class HilError(Exception):
-    pass
 
 
 def timeout_scale() -> float:
@@ -65,7 +64,7 @@ def choose_bus(requested: str) -> str:
         return "socketcan:vcan0"
     if can_make_netns():
         return "netns"
-    raise HilError(
+    raise UnavailableError(
         "no CAN bus available: this machine has no vcan0 and seat-hil cannot create a private "
         "network namespace (needs root and unshare). Either create vcan0 "
         "(sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && sudo ip link set up "
@@ -99,10 +98,7 @@ def orchestrate(bus: str, args: argparse.Namespace) -> dict[str, Any]:
                 "--config", str(out / "controller.toml"),
                 "--stats-out", str(out / "controller.json")]
     plant_cmd = [py, "-m", "plant_emulator.plant_process", "--bus", bus, "--mode", args.mode,
-                 "--road", args.road, "--road-class", args.road_class,
-                 "--speed", str(args.speed), "--duration", str(args.duration),
-                 "--driver-mass", str(args.driver_mass), "--seed", str(args.seed),
-                 "--reference", args.reference, "--out", str(out),
+                 *scenario_arguments(scenario_from_args(args)), "--out", str(out),
                  "--lockstep-timeout", str(5.0 * scale)]
     priority = args.priority
     if priority is None and args.mode == "realtime" and os.geteuid() == 0:
@@ -192,7 +188,6 @@ def _wait_for_line(path: Path, text: str, proc: subprocess.Popen, timeout_s: flo
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="seat-hil", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--bus", default="auto",
                    help="auto (vcan0, else udp_multicast in a private netns), or a bus spec")
@@ -200,12 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="realtime: both paced at 1 kHz; lockstep: the plant is the time master")
     p.add_argument("--controller", default="smc_qft",
                    choices=("smc_qft", "smc", "smc_fixed", "skyhook"))
-    p.add_argument("--road", default="iso", help="iso, paper_sine, bump, pothole or flat")
-    p.add_argument("--road-class", default="C")
-    p.add_argument("--speed", type=float, default=60.0, help="[km/h]")
-    p.add_argument("--driver-mass", type=float, default=75.0, help="[kg]")
-    p.add_argument("--reference", default="isolation", help="isolation or paper_sine")
-    p.add_argument("--seed", type=int, default=1)
+    add_scenario_arguments(p)
     p.add_argument("--priority", type=int,
                    help="SCHED_FIFO priority of the controller (plant one above); default 80 "
                    "in realtime mode as root, 0 to leave the scheduler alone")
@@ -227,9 +217,12 @@ def main(argv: list[str] | None = None) -> int:
                    "--netns", *argv]
             return subprocess.run(cmd).returncode
         report = orchestrate(bus, args)
-    except (HilError, subprocess.CalledProcessError) as err:
+    except SeatError as err:
         print(f"seat-hil: {err}", file=sys.stderr)
-        return 2 if "no CAN bus" in str(err) else 1
+        return err.exit_code
+    except subprocess.CalledProcessError as err:
+        print(f"seat-hil: {err}", file=sys.stderr)
+        return EXIT_FAILURE
     lat = report["command_latency_us"]
     m = report["metrics"]
     print(f"seat-hil: {report['bus']}, {report['mode']}, {report['steps']} steps, "

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from firmware_py.core.errors import EXIT_FAILURE, HilError, SeatError, UnavailableError
 from firmware_py.runtime.timing import CONTROL_PERIOD_NS
 
 PERIOD_US = CONTROL_PERIOD_NS // 1000
@@ -48,10 +49,6 @@ WAKE_RATIO_TARGET = 2.0
 MISS_RATIO_TARGET = 2.0
 FLOOR_PRIORITY = 80  # cyclictest's priority when the loop under test runs without one
 NETNS_SETUP = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo"
-
-
-class BenchError(RuntimeError):
-    """The benchmark could not run (a tool is missing, a process failed)."""
 
 
 # --- statistics ----------------------------------------------------------------------------
@@ -129,7 +126,7 @@ def parse_cyclictest_histogram(text: str) -> CyclictestResult:
     "# Min/Avg/Max Latencies" and "# Histogram Overflows" lines.
 
     Raises:
-        BenchError: no histogram in the text.
+        HilError: no histogram in the text.
     """
     bins: dict[int, int] = {}
     summary: dict[str, float] = {}
@@ -146,7 +143,7 @@ def parse_cyclictest_histogram(text: str) -> CyclictestResult:
         if m:
             summary["overflows"] = int(m.group(1))
     if not bins:
-        raise BenchError("cyclictest printed no histogram (was it run with -h?)")
+        raise HilError("cyclictest printed no histogram (was it run with -h?)")
     counts = np.zeros(max(bins) + 1, dtype=np.int64)
     for k, v in bins.items():
         counts[k] = v
@@ -290,7 +287,7 @@ def run_hil(o: JitterOptions, out: Path, is_root: bool) -> None:
     if proc.returncode != 0 or not (out / "controller.json").exists():
         logs = " ".join(p.read_text()[-400:] for p in (out / "controller.log", out / "plant.log")
                         if p.exists())
-        raise BenchError(f"the HIL run failed (rc {proc.returncode}): {proc.stderr.strip()} "
+        raise HilError(f"the HIL run failed (rc {proc.returncode}): {proc.stderr.strip()} "
                          f"{logs}".strip())
 
 
@@ -436,7 +433,7 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
         if ct is None:
             not_set.append(why)
     if o.netns and shutil.which("unshare") is None:
-        raise BenchError("unshare (util-linux) not found: needed for the private network "
+        raise UnavailableError("unshare (util-linux) not found: needed for the private network "
                          "namespace; pass --no-netns only on a bus that cannot leave the machine")
     run_hil(o, out, priv.is_root)
     not_set += _refusals_from_log(out / "controller.log", "seat-controller")
@@ -537,9 +534,12 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         result = run_jitter(o)
-    except (BenchError, subprocess.TimeoutExpired, OSError) as err:
+    except SeatError as err:
         print(f"seat-bench: {err}", file=sys.stderr)
-        return 1
+        return err.exit_code
+    except (subprocess.TimeoutExpired, OSError) as err:
+        print(f"seat-bench: {err}", file=sys.stderr)
+        return EXIT_FAILURE
     print(f"seat-bench jitter: {o.out / 'jitter.json'} ({time.monotonic() - t0:.0f} s)")
     print(format_summary(result))
     return 0

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from firmware_py.core.errors import SeatError
+from firmware_py.core.errors import HilError, SeatError
 from firmware_py.core.signals import Mode
 from firmware_py.link.codec import (
     PLANT_RX_NAMES,
@@ -47,7 +47,12 @@ from firmware_py.runtime.timing import (
     setup_realtime,
 )
 from plant_emulator.faults import FaultInjector, add_fault_arguments, faults_from_args
-from plant_emulator.scenario import PASSIVE_MODES, PlantBench, Scenario
+from plant_emulator.scenario import (
+    PASSIVE_MODES,
+    PlantRun,
+    add_scenario_arguments,
+    scenario_from_args,
+)
 
 if TYPE_CHECKING:  # typing only: `can` is imported by canlink alone, at run time
     from firmware_py.link.canlink import CanLink
@@ -88,10 +93,10 @@ class PlantStats:
 
 
 class PlantProcess:
-    def __init__(self, bench: PlantBench, link: CanLink, lockstep: bool, run_id: int,
+    def __init__(self, plant_run: PlantRun, link: CanLink, lockstep: bool, run_id: int,
                  window_ns: int, timeout_steps: int, faults: FaultInjector,
                  lockstep_timeout_s: float = 5.0) -> None:
-        self.bench = bench
+        self.plant_run = plant_run
         self.link = link
         self.lockstep = lockstep
         self.run_id = run_id
@@ -105,7 +110,7 @@ class PlantProcess:
         self.sent_ns = 0
 
     def _send_sync(self, is_running: bool) -> None:
-        self.link.send_sync(self.run_id, self.lockstep, is_running, self.bench.scenario.code,
+        self.link.send_sync(self.run_id, self.lockstep, is_running, self.plant_run.scenario.code,
                             CONTROL_PERIOD_S)
 
     def _take(self, item: tuple[float, DecodedFrame], step: int) -> bool:
@@ -132,17 +137,17 @@ class PlantProcess:
                 return True
 
     def run(self) -> None:
-        bench = self.bench
+        plant_run = self.plant_run
         rk = RateKeeper(period_ns=CONTROL_PERIOD_NS)
         rk.start()
         self._send_sync(True)
         last_good_step = 0
-        while self.running and not bench.is_done:
-            n = bench.step_index
+        while self.running and not plant_run.is_done:
+            n = plant_run.step_index
             if not self.lockstep:
                 rk.wait()
             tick = time.monotonic_ns()
-            meas = self.faults.measurement(bench.measure(), n)
+            meas = self.faults.measurement(plant_run.measure(), n)
             previous = self.cmd.spool_m
             self.sent_ns = time.monotonic_ns()
             for frame_id, data in self.faults.frames(self.link.codec.encode_sensors(
@@ -155,7 +160,7 @@ class PlantProcess:
                 wait_s = self.lockstep_timeout_s if self.faults.last_was_intact else 0.05
                 on_time = self._wait_for(n, time.monotonic_ns() + int(wait_s * 1e9))
                 if not on_time and self.faults.last_was_intact:
-                    raise SeatError(f"lockstep: no command for step {n} within "
+                    raise HilError(f"lockstep: no command for step {n} within "
                                     f"{self.lockstep_timeout_s} s: is seat-controller running "
                                     "on the same bus, in lockstep mode?")
                 switch_s = 0.0
@@ -173,9 +178,9 @@ class PlantProcess:
             safe = timed_out or self.cmd.mode in PASSIVE_MODES
             self.stats.safe_steps += int(safe)
             if on_time and not self.lockstep:
-                bench.apply(self.cmd.spool_m, safe, previous, switch_s)
+                plant_run.apply(self.cmd.spool_m, safe, previous, switch_s)
             else:
-                bench.apply(self.cmd.spool_m, safe)
+                plant_run.apply(self.cmd.spool_m, safe)
             self.stats.steps += 1
             if not self.lockstep:
                 rk.finish_cycle()
@@ -190,13 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--bus", required=True, help="bus spec (socketcan:vcan0, udp_multicast:...)")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
-    p.add_argument("--road", default="iso", help="iso, paper_sine, bump, pothole or flat")
-    p.add_argument("--road-class", default="C", help="ISO 8608 class A-H")
-    p.add_argument("--speed", type=float, default=60.0, help="vehicle speed [km/h]")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
-    p.add_argument("--driver-mass", type=float, default=75.0, help="driver + seat mass [kg]")
-    p.add_argument("--reference", default="isolation", help="isolation or paper_sine")
-    p.add_argument("--seed", type=int, default=1)
+    add_scenario_arguments(p)
     p.add_argument("--run-id", type=int, default=1)
     p.add_argument("--command-window-us", type=int, default=800,
                    help="realtime: how long after a tick the plant waits for that step's command")
@@ -214,18 +213,16 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        scenario = Scenario(road=args.road, road_class=args.road_class, speed_kmh=args.speed,
-                            duration_s=args.duration, driver_mass_kg=args.driver_mass,
-                            seed=args.seed, reference=args.reference)
+        scenario = scenario_from_args(args)
         faults = faults_from_args(args)
         from firmware_py.link.canlink import CanLink
 
         link = CanLink.open(args.bus, FrameCodec(load_database()), PLANT_RX_NAMES)
     except SeatError as err:
         print(f"seat-plant: {err}", file=sys.stderr)
-        return 2
-    bench = PlantBench(scenario)
-    proc = PlantProcess(bench, link, args.mode == "lockstep", args.run_id,
+        return err.exit_code
+    plant_run = PlantRun(scenario)
+    proc = PlantProcess(plant_run, link, args.mode == "lockstep", args.run_id,
                         args.command_window_us * 1000, args.command_timeout_ms, faults,
                         args.lockstep_timeout)
 
@@ -242,17 +239,17 @@ def main(argv: list[str] | None = None) -> int:
         proc.run()
     except SeatError as err:
         print(f"seat-plant: {err}", file=sys.stderr)
-        rc = 1
+        rc = err.exit_code
     finally:
         report = proc.stats.report()
         report.update(mode=args.mode, bus=args.bus, overruns=getattr(proc, "overruns", 0),
                       link=link.counters, faults=faults.describe(),
-                      endstop_hits=bench.endstop_hits)
+                      endstop_hits=plant_run.endstop_hits)
         link.close()
-        if args.out is not None and bench.log.count > 10:
+        if args.out is not None and plant_run.log.count > 10:
             args.out.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(args.out / "truth.npz", **bench.log.columns())  # type: ignore[arg-type]
-            (args.out / "metrics.json").write_text(json.dumps(bench.metrics(), indent=2) + "\n")
+            np.savez_compressed(args.out / "truth.npz", **plant_run.log.columns())  # type: ignore[arg-type]
+            (args.out / "metrics.json").write_text(json.dumps(plant_run.metrics(), indent=2) + "\n")
             (args.out / "plant.json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"seat-plant: {report['steps']} steps, {report['frames_lost']} commands lost, "
           f"{report['command_timeouts']} timeout steps", file=sys.stderr)

@@ -1,6 +1,6 @@
-"""Scenarios and the plant bench: one place that turns a scenario into plant periods.
+"""Scenarios and the plant run: one place that turns a scenario into plant periods.
 
-`PlantBench` is used unchanged by the in-process closed loop (`seat-sim run`) and by the plant
+`PlantRun` is used unchanged by the in-process closed loop (`seat-sim run`) and by the plant
 process on the CAN bus (`seat-plant`): the road is precomputed, the sensors are read at the
 start of each period and the command is held over it. So a lockstep HIL run and the in-process
 run of the same scenario step the same code with the same numbers.
@@ -8,6 +8,7 @@ run of the same scenario step the same code with the same numbers.
 
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass, field
 
@@ -91,6 +92,42 @@ class Scenario:
         return f"{self.road} at {self.speed_kmh:g} km/h"
 
 
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """The scenario flags, one set for every command that runs the truck (seat-sim run,
+    seat-plant, seat-hil): same names, same defaults (those of `Scenario`)."""
+    d = Scenario()
+    g = parser.add_argument_group("scenario")
+    g.add_argument("--road", choices=ROAD_KINDS, default=d.road,
+                   help="ISO 8608 random road, the paper's sine, a bump, a pothole, or flat")
+    g.add_argument("--road-class", default=d.road_class, help="ISO 8608 class A-H")
+    g.add_argument("--speed", type=float, default=d.speed_kmh, help="vehicle speed [km/h]")
+    g.add_argument("--duration", type=float, default=d.duration_s, help="simulated time [s]")
+    g.add_argument("--driver-mass", type=float, default=d.driver_mass_kg,
+                   help="driver + seat mass [kg]")
+    g.add_argument("--reference", choices=REFERENCES, default=d.reference,
+                   help="isolation (follow the cab slowly) or the paper's x_hd = 0.05 sin(pi t)")
+    g.add_argument("--seed", type=int, default=d.seed, help="road and sensor-noise seed")
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The `Scenario` the flags of `add_scenario_arguments` describe.
+
+    Raises:
+        ConfigError: a value out of its domain (the message names the field).
+    """
+    return Scenario(road=args.road, road_class=args.road_class, speed_kmh=args.speed,
+                    duration_s=args.duration, driver_mass_kg=args.driver_mass, seed=args.seed,
+                    reference=args.reference)
+
+
+def scenario_arguments(scenario: Scenario) -> list[str]:
+    """The flags that rebuild `scenario` in a child process (seat-hil -> seat-plant)."""
+    return ["--road", scenario.road, "--road-class", scenario.road_class,
+            "--speed", repr(scenario.speed_kmh), "--duration", repr(scenario.duration_s),
+            "--driver-mass", repr(scenario.driver_mass_kg), "--seed", str(scenario.seed),
+            "--reference", scenario.reference]
+
+
 def plant_params_for(scenario: Scenario, is_bypassed: bool) -> PlantParams:
     """The truck with this scenario's driver mass; bypassed for the passive seat."""
     return PlantParams(truck=TruckParams(seat_mass_kg=scenario.driver_mass_kg),
@@ -136,7 +173,7 @@ class TruthLog:
         return {k: getattr(self, k)[: self.count] for k in TRUTH_COLUMNS}
 
 
-class PlantBench:
+class PlantRun:
     """One scenario on the plant: read sensors, apply a command for one period, log the truth."""
 
     def __init__(self, scenario: Scenario, is_bypassed: bool = False,

@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args))
     except SeatError as err:
         print(f"seat-sim: {err}", file=sys.stderr)
-        return 2
+        return err.exit_code
 
 
 if __name__ == "__main__":

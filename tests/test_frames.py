@@ -298,7 +298,7 @@ def test_sensors_of_different_steps_do_not_pair() -> None:
     a, _ = CODEC.encode_sensors(MEAS, step=10, counter=0)
     _, b = CODEC.encode_sensors(MEAS, step=11, counter=1)
     assert frames.decode_sensors(_decoded(*a), _decoded(*b)) is None
-    with pytest.raises(ConfigError):
+    with pytest.raises(TypeError):
         frames.decode_sensors(_decoded(*b), _decoded(*a))  # arguments swapped: a caller bug
 
 
@@ -373,10 +373,10 @@ def test_sync_round_trip() -> None:
 def test_typed_decoders_refuse_other_messages() -> None:
     frame = _decoded(*CODEC.encode_command(0.0, Mode.INIT, 0, 0))
     for decode in (frames.decode_status, frames.decode_sync):
-        with pytest.raises(ConfigError):
+        with pytest.raises(TypeError):
             decode(frame)
     sync = _decoded(*CODEC.encode_sync(1, False, True, 0, 0.001, 0))
-    with pytest.raises(ConfigError):
+    with pytest.raises(TypeError):
         frames.decode_command(sync)
 
 

@@ -118,6 +118,6 @@ def test_no_bus_message_says_what_to_do(monkeypatch: pytest.MonkeyPatch, capsys)
 
     monkeypatch.setattr(hil, "has_vcan0", lambda: False)
     monkeypatch.setattr(hil, "can_make_netns", lambda: False)
-    assert hil.main(["--out", "/tmp/unused-hil", "--duration", "1"]) == 2
+    assert hil.main(["--out", "/tmp/unused-hil", "--duration", "1"]) == 3
     err = capsys.readouterr().err
     assert "ip link add dev vcan0 type vcan" in err and "vcan-vm" in err

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from firmware_py.core.errors import ConfigError
+from firmware_py.core.errors import ConfigError, SeatError
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 from plant_emulator.physics import hydraulics as hyd
 from plant_emulator.physics import model, truck
@@ -259,8 +259,9 @@ def test_bad_inputs_raise_config_errors_naming_the_field():
     with pytest.raises(ConfigError, match="x0"):
         Plant(ACTIVE, x0=[0.0] * 3, period_s=CONTROL_PERIOD_S)
     plant = Plant(ACTIVE, period_s=CONTROL_PERIOD_S)
-    with pytest.raises(ConfigError, match="spool_command_m"):
+    with pytest.raises(ValueError, match="spool_command_m") as caught:
         plant.step(math.nan, ZERO_ROAD)
+    assert not isinstance(caught.value, SeatError)  # a caller's bug, not a user's condition
     with pytest.raises(ConfigError, match="period_s"):
         plant.step(0.0, ZERO_ROAD, period_s=-1e-3)
     with pytest.raises(ConfigError, match="hydraulics"):

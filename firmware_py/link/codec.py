@@ -29,7 +29,7 @@ from typing import Any
 import cantools
 import cantools.database
 
-from firmware_py.core.errors import ConfigError, SeatError
+from firmware_py.core.errors import ConfigError, FrameEncodeError
 from firmware_py.core.signals import Command, Measurements, SensorReading
 
 from .e2e import COUNTER_MAX, E2EStatus, e2e_p1_crc
@@ -58,10 +58,6 @@ STEP_LOW_MODULUS = 1 << 4
 LOG10_FLOOR = -6.0
 _STATUS_S_LOG_LSB = 0.004
 OVERRUN_COUNT_MAX = 0xFFFF
-
-
-class FrameEncodeError(SeatError, ValueError):
-    """A frame could not be encoded; the message names message, signal, limit and value."""
 
 
 
@@ -554,7 +550,7 @@ class SyncFrame:
 
 def _expect(frame: DecodedFrame, name: str) -> None:
     if frame.name != name:
-        raise ConfigError(f"frame: must be a decoded {name}, got {frame.name}")
+        raise TypeError(f"frame: must be a decoded {name}, got {frame.name}")
 
 
 def decode_sensors(frame_a: DecodedFrame, frame_b: DecodedFrame) -> SensorReading | None:
@@ -562,7 +558,7 @@ def decode_sensors(frame_a: DecodedFrame, frame_b: DecodedFrame) -> SensorReadin
     step (B.PlantStepLow != A.PlantStep mod 16).
 
     Raises:
-        ConfigError: the frames are not SEAT_SENSORS_A and SEAT_SENSORS_B (a caller bug).
+        TypeError: the frames are not SEAT_SENSORS_A and SEAT_SENSORS_B (a caller bug).
     """
     _expect(frame_a, SENSORS_A)
     _expect(frame_b, SENSORS_B)
@@ -581,7 +577,7 @@ def decode_command(frame: DecodedFrame) -> CommandFrame:
     """Typed view of a decoded SEAT_SPOOL_CMD.
 
     Raises:
-        ConfigError: `frame` is another message (a caller bug).
+        TypeError: `frame` is another message (a caller bug).
     """
     _expect(frame, SPOOL_CMD)
     s = frame.signals
@@ -593,7 +589,7 @@ def decode_status(frame: DecodedFrame) -> StatusFrame:
     """Typed view of a decoded SEAT_CTRL_STATUS (phi and s back in m/s).
 
     Raises:
-        ConfigError: `frame` is another message (a caller bug).
+        TypeError: `frame` is another message (a caller bug).
     """
     _expect(frame, CTRL_STATUS)
     s = frame.signals
@@ -610,7 +606,7 @@ def decode_sync(frame: DecodedFrame) -> SyncFrame:
     """Typed view of a decoded SEAT_HIL_SYNC.
 
     Raises:
-        ConfigError: `frame` is another message (a caller bug).
+        TypeError: `frame` is another message (a caller bug).
     """
     _expect(frame, HIL_SYNC)
     s = frame.signals

@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         link = CanLink.open(cfg.bus, FrameCodec(load_database()), ECU_RX_NAMES)
     except SeatError as err:
         print(f"seat-controller: {err}", file=sys.stderr)
-        return 2
+        return err.exit_code
     loop = Loop(cfg, link)
     if args.align_us is not None:
         loop.align_ns = args.align_us * 1000
@@ -364,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
         loop.run(args.duration)
     except SeatError as err:
         print(f"seat-controller: {err}", file=sys.stderr)
-        return 1
+        return err.exit_code
     finally:
         stats = loop.stats()
         stats["realtime"] = {"applied": rt.applied, "refused": rt.refused}

@@ -59,7 +59,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from firmware_py.core.errors import ConfigError, require, require_finite_positive
+from firmware_py.core.errors import (
+    PlantDivergedError,
+    require,
+    require_finite_positive,
+)
 from plant_emulator.physics import hydraulics as hyd
 from plant_emulator.physics import truck as trk
 from plant_emulator.physics.hydraulics import HydraulicParams
@@ -535,7 +539,9 @@ class Plant:
         splits a period) with the spool command [m] held.
 
         Raises:
-            ConfigError: a non-finite command or period, or a state that became non-finite
+            ValueError: a non-finite command (a caller's bug).
+            ConfigError: a bad period.
+            PlantDivergedError: the state became non-finite
                 (dt_internal_s too coarse for the parameters).
         """
         if period_s is None:
@@ -547,7 +553,7 @@ class Plant:
             self._t_base_s = self._t_s
             self._periods = 0
         if not math.isfinite(spool_command_m):
-            raise ConfigError(f"spool_command_m: must be finite, got {spool_command_m!r}")
+            raise ValueError(f"spool_command_m: must be finite, got {spool_command_m!r}")
         # t = t_base + n * period, not a running sum: no drift over hours of HIL.
         t_end = self._t_base_s + (self._periods + 1) * period_s
         end = road(t_end) if callable(road) else road
@@ -561,7 +567,7 @@ class Plant:
         self._t_s = t_end
         self._periods += 1
         if not ok:
-            raise ConfigError(
+            raise PlantDivergedError(
                 f"dt_internal_s: must be small enough for these parameters, the state became "
                 f"non-finite at t = {t_end:.6f} s with {self.dt_internal_s!r}"
             )

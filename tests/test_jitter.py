@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from plant_emulator import jitter as bench
+from firmware_py.core.errors import HilError
+from plant_emulator import jitter
 
 CYCLICTEST_HIST = """\
 # /dev/cpu_dma_latency set to 0us
@@ -30,7 +31,7 @@ CYCLICTEST_HIST = """\
 
 
 def test_cyclictest_histogram_is_parsed_with_its_overflows() -> None:
-    r = bench.parse_cyclictest_histogram(CYCLICTEST_HIST)
+    r = jitter.parse_cyclictest_histogram(CYCLICTEST_HIST)
     assert r.counts.tolist() == [0, 2, 5, 2, 0, 1]
     assert r.overflows == 2
     assert r.total == 12
@@ -38,17 +39,17 @@ def test_cyclictest_histogram_is_parsed_with_its_overflows() -> None:
 
 
 def test_text_without_histogram_is_refused() -> None:
-    with pytest.raises(bench.BenchError, match="no histogram"):
-        bench.parse_cyclictest_histogram("# Total: 0\n")
+    with pytest.raises(HilError, match="no histogram"):
+        jitter.parse_cyclictest_histogram("# Total: 0\n")
 
 
 def test_histogram_percentiles_take_the_bin_and_put_overflows_at_the_max() -> None:
     counts = np.array([0, 2, 5, 2, 0, 1])
-    q = bench.histogram_percentiles(counts, overflows=2, max_us=3610.0)
+    q = jitter.histogram_percentiles(counts, overflows=2, max_us=3610.0)
     # 12 samples: rank 6 (p50) is in bin 2, rank 11 (p90) is the first overflow
     assert q["p50"] == 2.0
     assert q["p90"] == 3610.0
-    assert bench.histogram_percentiles(counts, 0, 5.0)["p90"] == 3.0  # rank 9 of 10: bin 3
+    assert jitter.histogram_percentiles(counts, 0, 5.0)["p90"] == 3.0  # rank 9 of 10: bin 3
     assert q["max"] == 3610.0
     assert q["n"] == 12
 
@@ -57,7 +58,7 @@ def test_histogram_percentiles_match_numpy_on_integer_samples() -> None:
     rng = np.random.default_rng(3)
     samples = rng.integers(0, 300, size=10_000)
     counts = np.bincount(samples, minlength=400)
-    q = bench.histogram_percentiles(counts, 0, float(samples.max()))
+    q = jitter.histogram_percentiles(counts, 0, float(samples.max()))
     srt = np.sort(samples)
     for key, p in (("p50", 50), ("p90", 90), ("p99", 99), ("p99_9", 99.9)):
         assert q[key] == srt[int(np.ceil(p / 100 * samples.size)) - 1]
@@ -69,26 +70,26 @@ def test_rate_at_least_counts_the_bins_from_the_limit_and_the_overflows() -> Non
     counts[999] = 3
     counts[1000] = 4
     counts[1500] = 1
-    n, rate = bench.rate_at_least(counts, overflows=2, limit_us=1000)
+    n, rate = jitter.rate_at_least(counts, overflows=2, limit_us=1000)
     assert n == 7
     assert rate == pytest.approx(7 / 1000)
-    assert bench.rate_at_least(counts[:500], 2, 1000) == (2, pytest.approx(2 / 992))
+    assert jitter.rate_at_least(counts[:500], 2, 1000) == (2, pytest.approx(2 / 992))
 
 
 def test_a_miss_is_a_command_sent_after_the_period_ended() -> None:
     period = 1_000_000
     deadline = np.array([0, 1, 2, 3]) * period
     sent = deadline + np.array([200_000, period, period + 1, 3 * period])
-    assert bench.missed_deadlines(deadline, sent, period).tolist() == [False, False, True, True]
+    assert jitter.missed_deadlines(deadline, sent, period).tolist() == [False, False, True, True]
 
 
 def test_percentiles_and_ratios() -> None:
     a = np.arange(1, 1001, dtype=float)
-    q = bench.percentiles(a)
+    q = jitter.percentiles(a)
     assert q["p50"] == pytest.approx(500.5)
     assert q["max"] == 1000.0
-    assert bench.percentiles(np.array([])) == {}
-    r = bench.ratios({"p50": 10.0, "p99": 40.0, "max": 5.0}, {"p50": 5.0, "p99": 0.0, "max": 5.0})
+    assert jitter.percentiles(np.array([])) == {}
+    r = jitter.ratios({"p50": 10.0, "p99": 40.0, "max": 5.0}, {"p50": 5.0, "p99": 0.0, "max": 5.0})
     assert r == {"p50": 2.0, "p99": None, "max": 1.0}
 
 
@@ -96,40 +97,40 @@ def test_targets_judge_each_figure_against_its_limit() -> None:
     ours = {"compute_us": {"p99": 120.0}, "wakeup_latency_us": {"p99": 90.0},
             "miss_rate": 0.003, "cpu_use_at_1khz": 0.3}
     floor = {"wakeup_latency_us": {"p99": 50.0}, "rate_at_least_1ms": 0.001, "cycles": 10_000}
-    t = bench.targets(ours, floor)
+    t = jitter.targets(ours, floor)
     assert t["compute_p99_le_100us"]["met"] is False
     assert t["wakeup_p99_le_2x_cyclictest"] == {"value_us": 90.0, "limit_us": 100.0, "met": True}
     assert t["miss_rate_le_2x_cyclictest_1ms_rate"]["met"] is False
     # a floor with no latency over 1 ms is judged at its resolution: one cycle in its count
-    t0 = bench.targets({**ours, "miss_rate": 0.0001}, {**floor, "rate_at_least_1ms": 0.0})
+    t0 = jitter.targets({**ours, "miss_rate": 0.0001}, {**floor, "rate_at_least_1ms": 0.0})
     assert t0["miss_rate_le_2x_cyclictest_1ms_rate"]["limit"] == pytest.approx(2e-4)
     assert t0["miss_rate_le_2x_cyclictest_1ms_rate"]["met"] is True
 
 
 def test_cyclictest_command_uses_our_period_priority_and_cpu(tmp_path: Path) -> None:
-    cmd = bench.cyclictest_command(20.0, 80, 1, tmp_path / "h")
+    cmd = jitter.cyclictest_command(20.0, 80, 1, tmp_path / "h")
     assert cmd[0] == "cyclictest"
     for a, b in (("-i", "1000"), ("-l", "20000"), ("-p", "80"), ("-a", "1")):
         assert cmd[cmd.index(a) + 1] == b
     assert "-m" in cmd
-    assert "-p" not in bench.cyclictest_command(1.0, None, None, tmp_path / "h")
+    assert "-p" not in jitter.cyclictest_command(1.0, None, None, tmp_path / "h")
 
 
 def test_hil_script_runs_both_processes_in_the_namespace(tmp_path: Path) -> None:
-    o = bench.JitterOptions(duration_s=5, out=tmp_path, spin_us=30, align_us=40)
-    s = bench.hil_script(o, tmp_path)
+    o = jitter.JitterOptions(duration_s=5, out=tmp_path, spin_us=30, align_us=40)
+    s = jitter.hil_script(o, tmp_path)
     assert s.startswith("ip link set lo up")
     for piece in ("seat-controller", "--wake deadline", "--align-us 40", "--spin-us 30",
                   "--priority 80", "--cpu 1", "seat-plant", "--priority 79", "--cpu 0",
                   "--cycles-out"):
         assert piece in s
-    assert bench.netns_prefix(True) == ["unshare", "-n"]
-    assert bench.netns_prefix(False) == ["unshare", "-r", "-n"]
+    assert jitter.netns_prefix(True) == ["unshare", "-n"]
+    assert jitter.netns_prefix(False) == ["unshare", "-r", "-n"]
 
 
 def test_help_names_the_options(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
-        bench.main(["jitter", "--help"])
+        jitter.main(["jitter", "--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
     for opt in ("--duration", "--out", "--priority", "--cpu", "--bus", "--plant-priority"):
@@ -141,12 +142,12 @@ def test_without_privileges_the_probe_says_what_it_cannot_set(
     def refuse(*args: object) -> None:
         raise PermissionError(1, "Operation not permitted")
 
-    monkeypatch.setattr(bench.os, "geteuid", lambda: 1000)
-    monkeypatch.setattr(bench.os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(jitter.os, "geteuid", lambda: 1000)
+    monkeypatch.setattr(jitter.os, "sched_setscheduler", refuse)
     import resource
 
     monkeypatch.setattr(resource, "getrlimit", lambda which: (8 << 20, 8 << 20))
-    p = bench.probe_privileges(80)
+    p = jitter.probe_privileges(80)
     assert not p.is_root and not p.can_fifo and not p.can_lock
     text = " ".join(p.notes)
     assert "SCHED_FIFO 80" in text and "cyclictest cannot run" in text
@@ -156,13 +157,13 @@ def test_without_privileges_the_probe_says_what_it_cannot_set(
 def test_a_run_without_privileges_reports_them_and_still_summarises(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """The not-root path end to end, with the processes replaced by their output files."""
-    monkeypatch.setattr(bench, "probe_privileges", lambda prio: bench.Privileges(
+    monkeypatch.setattr(jitter, "probe_privileges", lambda prio: jitter.Privileges(
         False, False, False, ["SCHED_FIFO 80: not permitted"]))
-    monkeypatch.setattr(bench, "run_cyclictest",
+    monkeypatch.setattr(jitter, "run_cyclictest",
                         lambda o, out: (None, "cyclictest could not run: no permission"))
     seen: dict[str, object] = {}
 
-    def fake_hil(o: bench.JitterOptions, out: Path, is_root: bool) -> None:
+    def fake_hil(o: jitter.JitterOptions, out: Path, is_root: bool) -> None:
         seen.update(priority=o.priority, plant_priority=o.plant_priority, is_root=is_root)
         period = 1_000_000
         deadline = np.arange(100, dtype=np.int64) * period
@@ -175,8 +176,8 @@ def test_a_run_without_privileges_reports_them_and_still_summarises(
         (out / "controller.log").write_text("real-time: applied: affinity cpu 1 | not applied: "
                                             "mlockall: no (needs CAP_IPC_LOCK)\n")
 
-    monkeypatch.setattr(bench, "run_hil", fake_hil)
-    r = bench.run_jitter(bench.JitterOptions(duration_s=0.1, out=tmp_path))
+    monkeypatch.setattr(jitter, "run_hil", fake_hil)
+    r = jitter.run_jitter(jitter.JitterOptions(duration_s=0.1, out=tmp_path))
     assert seen == {"priority": None, "plant_priority": None, "is_root": False}
     assert r["controller"]["missed_deadlines"] == 1
     assert r["controller"]["miss_rate"] == pytest.approx(0.01)
@@ -184,4 +185,4 @@ def test_a_run_without_privileges_reports_them_and_still_summarises(
     assert any("cyclictest could not run" in n for n in r["not_set"])
     assert any(n.startswith("seat-controller: mlockall") for n in r["not_set"])
     assert json.loads((tmp_path / "jitter.json").read_text())["not_set"] == r["not_set"]
-    assert "not set:" in bench.format_summary(r)
+    assert "not set:" in jitter.format_summary(r)
