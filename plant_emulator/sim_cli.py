@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_py.core.errors import SeatError
+from firmware_py.runtime.command import CommandParser, add_common_options, run_command
 from plant_emulator import closed_loop_cli
 
 
@@ -76,20 +76,18 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="seat-sim", description=__doc__)
+    parser = CommandParser(prog="seat-sim", description=__doc__)
+    add_common_options(parser)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_paper(sub)
     closed_loop_cli.add_commands(sub)
+    for subparser in sub.choices.values():
+        add_common_options(subparser, is_subcommand=True)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except SeatError as err:
-        print(f"seat-sim: {err}", file=sys.stderr)
-        return err.exit_code
+    return run_command("seat-sim", build_parser, lambda args: int(args.func(args)), argv)
 
 
 if __name__ == "__main__":
