@@ -18,6 +18,7 @@ from firmware_py.core.errors import require, require_finite_positive
 from firmware_py.core.signals import Measurements, Mode
 from firmware_py.fieldlog import comfort
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics import hydraulics as hyd
 from plant_emulator.physics import road as roads
 from plant_emulator.physics.model import Plant, PlantParams, PlantTruth
 from plant_emulator.physics.sensors import SensorParams, measure
@@ -142,7 +143,7 @@ def quantize_command(spool_command_m: float) -> float:
 
 TRUTH_COLUMNS = ("t_s", "seat_accel_mps2", "floor_accel_mps2", "seat_position_m",
                  "sprung_position_m", "stroke_m", "force_n", "pressure_pa", "spool_m",
-                 "command_m", "reference_m", "roll_rad")
+                 "command_m", "reference_m", "roll_rad", "supply_flow_m3ps")
 
 
 @dataclass
@@ -162,6 +163,7 @@ class TruthLog:
     command_m: np.ndarray = field(init=False)
     reference_m: np.ndarray = field(init=False)
     roll_rad: np.ndarray = field(init=False)
+    supply_flow_m3ps: np.ndarray = field(init=False)  # what the valve draws from the supply
     count: int = 0
 
     def __post_init__(self) -> None:
@@ -234,6 +236,11 @@ class PlantRun:
         log.command_m[i] = spool_command_m
         log.reference_m[i] = self._ref(tr.t_s)
         log.roll_rad[i] = tr.theta_s_rad
+        # An ideal critically centred 4-way valve with matched orifices draws from the supply
+        # what it passes to the load, |Q_L| (Merritt, Hydraulic Control Systems, 1967, ch. 5);
+        # the bypassed seat draws nothing.
+        log.supply_flow_m3ps[i] = 0.0 if self.plant.is_bypassed else abs(
+            hyd.orifice_flow(tr.x_v_m, tr.P_L_pa, self.params.hydraulics))
         log.count = i + 1
         self.plant.set_bypassed(self.is_bypassed or safe)
         if safe:
@@ -249,12 +256,16 @@ class PlantRun:
         self.endstop_hits = self.plant.truth().endstop_hits
 
     def metrics(self, settle_s: float = 1.0) -> dict[str, float]:
-        return plant_metrics(self.log.columns(), self.endstop_hits, settle_s)
+        return plant_metrics(self.log.columns(), self.endstop_hits, settle_s,
+                             self.params.hydraulics.supply_pressure_pa)
 
 
-def plant_metrics(cols: dict[str, np.ndarray], endstop_hits: int, settle_s: float = 1.0
-                  ) -> dict[str, float]:
-    """The issue's comfort and effort figures from a truth log (comfort over t >= settle_s)."""
+def plant_metrics(cols: dict[str, np.ndarray], endstop_hits: int, settle_s: float = 1.0,
+                  supply_pressure_pa: float | None = None) -> dict[str, float]:
+    """The issue's comfort and effort figures from a truth log (comfort over t >= settle_s).
+
+    With `supply_pressure_pa` (and the log's supply flow) also the actuator's mean hydraulic
+    power, P_s times the mean supply flow [W], over t >= settle_s."""
     fs = 1.0 / CONTROL_PERIOD_S
     t = cols["t_s"]
     late = t >= settle_s
@@ -271,4 +282,7 @@ def plant_metrics(cols: dict[str, np.ndarray], endstop_hits: int, settle_s: floa
             np.sum(np.abs(np.diff(cols["command_m"][late]))) / duration),
         "tracking_error_rms_m": float(np.sqrt(np.mean(
             (cols["seat_position_m"][late] - cols["reference_m"][late]) ** 2))),
+        **({"hydraulic_power_mean_w": float(
+            supply_pressure_pa * np.mean(cols["supply_flow_m3ps"][late]))}
+           if supply_pressure_pa is not None and "supply_flow_m3ps" in cols else {}),
     }
