@@ -37,8 +37,23 @@ from pathlib import Path
 
 import numpy as np
 
-from firmware_py.core.errors import EXIT_FAILURE, HilError, SeatError, UnavailableError
+from firmware_py.core.errors import HilError, UnavailableError, UsageError
+from firmware_py.runtime.command import (
+    CommandParser,
+    add_common_options,
+    prepare_output_dir,
+    run_command,
+)
 from firmware_py.runtime.timing import CONTROL_PERIOD_NS
+from plant_emulator.harness import (
+    Start,
+    Step,
+    Wait,
+    WaitLine,
+    netns_unavailable_reason,
+    run_plan,
+)
+from plant_emulator.hil import READY_LINE
 
 PERIOD_US = CONTROL_PERIOD_NS // 1000
 PERCENTILES = (50.0, 90.0, 99.0, 99.9)
@@ -48,7 +63,6 @@ COMPUTE_TARGET_P99_US = 100.0  # issue targets (docs/TIMING.md)
 WAKE_RATIO_TARGET = 2.0
 MISS_RATIO_TARGET = 2.0
 FLOOR_PRIORITY = 80  # cyclictest's priority when the loop under test runs without one
-NETNS_SETUP = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo"
 
 
 # --- statistics ----------------------------------------------------------------------------
@@ -200,11 +214,6 @@ def probe_privileges(priority: int | None) -> Privileges:
     return Privileges(is_root, can_fifo, can_lock, notes)
 
 
-def netns_prefix(is_root: bool) -> list[str]:
-    """unshare -n as root; unshare -rn (a user namespace) otherwise."""
-    return ["unshare", "-n"] if is_root else ["unshare", "-r", "-n"]
-
-
 # --- the run -------------------------------------------------------------------------------
 @dataclass
 class JitterOptions:
@@ -226,8 +235,8 @@ class JitterOptions:
 
 
 def _controller_args(o: JitterOptions, out: Path) -> list[str]:
-    a = ["seat-controller", "--bus", o.bus, "--mode", "realtime", "--wake", o.wake,
-         "--duration", f"{o.duration_s + 30:g}", "--stats-out", str(out / "controller.json"),
+    a = ["--mode", "realtime", "--wake", o.wake,
+         "--duration", f"{o.duration_s + 30:g}",
          "--cycles-out", str(out / "cycles.npz"), "--spin-us", str(o.spin_us),
          "--lock-memory" if o.lock_memory else "--no-lock-memory",
          "--gc-freeze" if o.gc_freeze else "--no-gc-freeze"]
@@ -240,9 +249,8 @@ def _controller_args(o: JitterOptions, out: Path) -> list[str]:
     return a
 
 
-def _plant_args(o: JitterOptions, out: Path) -> list[str]:
-    a = ["seat-plant", "--bus", o.bus, "--mode", "realtime", "--duration", f"{o.duration_s:g}",
-         "--out", str(out / "plant")]
+def _plant_args(o: JitterOptions) -> list[str]:
+    a = ["--mode", "realtime", "--duration", f"{o.duration_s:g}"]
     if o.plant_priority is not None:
         a += ["--priority", str(o.plant_priority)]
     if o.plant_cpu is not None:
@@ -250,13 +258,13 @@ def _plant_args(o: JitterOptions, out: Path) -> list[str]:
     return a
 
 
-def hil_script(o: JitterOptions, out: Path) -> str:
-    """The shell run inside the namespace: controller in the background, then the plant."""
-    ctl = shlex.join(_controller_args(o, out))
-    plant = shlex.join(_plant_args(o, out))
-    setup = NETNS_SETUP + "; " if o.netns else ""
-    return (f"{setup}{ctl} 2>{shlex.quote(str(out / 'controller.log'))} & "
-            f"sleep 1.5; {plant} 2>{shlex.quote(str(out / 'plant.log'))}; rc=$?; wait; exit $rc")
+def hil_plan(o: JitterOptions, out: Path) -> list[Step]:
+    """The controller, then the plant once the controller's bus is open; both run to the end."""
+    return [Start("controller", "controller", _controller_args(o, out)),
+            WaitLine("controller", READY_LINE, 30.0),
+            Start("plant", "plant", _plant_args(o)),
+            Wait("plant", o.duration_s + 120.0),
+            Wait("controller", 60.0)]
 
 
 def _refusals_from_log(path: Path, who: str) -> list[str]:
@@ -279,16 +287,14 @@ def run_cyclictest(o: JitterOptions, out: Path) -> tuple[CyclictestResult | None
     return parse_cyclictest_histogram(hist.read_text()), ""
 
 
-def run_hil(o: JitterOptions, out: Path, is_root: bool) -> None:
-    script = hil_script(o, out)
-    cmd = [*netns_prefix(is_root), "sh", "-c", script] if o.netns else ["sh", "-c", script]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False,
-                          timeout=o.duration_s + 120)
-    if proc.returncode != 0 or not (out / "controller.json").exists():
-        logs = " ".join(p.read_text()[-400:] for p in (out / "controller.log", out / "plant.log")
-                        if p.exists())
-        raise HilError(f"the HIL run failed (rc {proc.returncode}): {proc.stderr.strip()} "
-                         f"{logs}".strip())
+def run_hil(o: JitterOptions, out: Path) -> None:
+    """The HIL half of the benchmark through the one harness (plant_emulator.harness)."""
+    result = run_plan(out, hil_plan(o, out), bus=o.bus, netns=o.netns)
+    if result.interrupted:
+        raise KeyboardInterrupt
+    if result.error is not None or not (out / "controller.json").exists():
+        raise HilError(f"the HIL run failed: {result.error or 'no controller.json'} "
+                       + " ".join(t[-400:] for t in result.log_tails.values()))
 
 
 def summarise(o: JitterOptions, out: Path, ct: CyclictestResult | None,
@@ -432,10 +438,10 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
         ct, why = run_cyclictest(o, out)
         if ct is None:
             not_set.append(why)
-    if o.netns and shutil.which("unshare") is None:
-        raise UnavailableError("unshare (util-linux) not found: needed for the private network "
+    if o.netns and netns_unavailable_reason() is not None:
+        raise UnavailableError(f"{netns_unavailable_reason()}: needed for the private network "
                          "namespace; pass --no-netns only on a bus that cannot leave the machine")
-    run_hil(o, out, priv.is_root)
+    run_hil(o, out)
     not_set += _refusals_from_log(out / "controller.log", "seat-controller")
     not_set += _refusals_from_log(out / "plant.log", "seat-plant")
     result = summarise(o, out, ct, sorted(set(not_set), key=not_set.index))
@@ -478,8 +484,9 @@ def format_summary(r: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="seat-bench", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = CommandParser(prog="seat-bench", description=__doc__,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_common_options(p)
     sub = p.add_subparsers(dest="command", required=True)
     j = sub.add_parser("jitter", help="1 kHz loop against the plant, beside cyclictest",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -507,6 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the HIL in a private network namespace (default; needed for "
                    "udp_multicast so that no packet leaves the machine)")
     j.add_argument("--label", default="", help="a name for this setting (the matrix)")
+    add_common_options(j, is_subcommand=True)
     return p
 
 
@@ -523,8 +531,10 @@ def _cpu(text: str) -> int | None:
     return None if text.lower() == "none" else int(text)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
+    if args.duration <= 0:
+        raise UsageError(f"--duration: must be > 0 s, got {args.duration:g}")
+    prepare_output_dir(args.out, "--out")
     o = JitterOptions(duration_s=args.duration, out=args.out, bus=args.bus,
                       priority=args.priority, cpu=args.cpu, plant_cpu=args.plant_cpu,
                       plant_priority=args.plant_priority, wake=args.wake, spin_us=args.spin_us,
@@ -532,17 +542,14 @@ def main(argv: list[str] | None = None) -> int:
                       gc_freeze=args.gc_freeze, cyclictest=args.cyclictest, netns=args.netns,
                       label=args.label)
     t0 = time.monotonic()
-    try:
-        result = run_jitter(o)
-    except SeatError as err:
-        print(f"seat-bench: {err}", file=sys.stderr)
-        return err.exit_code
-    except (subprocess.TimeoutExpired, OSError) as err:
-        print(f"seat-bench: {err}", file=sys.stderr)
-        return EXIT_FAILURE
+    result = run_jitter(o)
     print(f"seat-bench jitter: {o.out / 'jitter.json'} ({time.monotonic() - t0:.0f} s)")
     print(format_summary(result))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_command("seat-bench", build_parser, _run, argv)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hil_util import HilResult, Kill, Sleep, Start, Wait, hil_skip_reason, run_hil
+from hil_util import Kill, PlanResult, Sleep, Start, Wait, hil_skip_reason, run_hil
 
 pytestmark = [pytest.mark.hil]
 _reason = hil_skip_reason()
@@ -43,7 +43,7 @@ LOCKSTEP_FAULTS: dict[str, list[str]] = {
 }
 
 
-def _row(name: str, r: HilResult, ctl: str, plant: str) -> dict[str, Any]:
+def _row(name: str, r: PlanResult, ctl: str, plant: str) -> dict[str, Any]:
     c, p, m = r.controller(ctl), r.plant(plant), r.metrics(plant)
     link = c["link"]
     row = {"fault": name, "controller_rc": r.returncodes[ctl], "plant_rc": r.returncodes[plant],
@@ -167,7 +167,7 @@ def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
         Start("ctl2", "controller", RT),
         Wait("plant"), Wait("ctl2", 30.0)])
     p, c2 = r.plant("plant"), r.controller("ctl2")
-    assert r.returncodes["plant"] == 0 and r.returncodes["ctl2"] == 0, r.stderr
+    assert r.returncodes["plant"] == 0 and r.returncodes["ctl2"] == 0, r.log_tails
     # the plant saw the commands time out (20 ms) and held the valve safe for the gap, which
     # is the kill-to-restart time plus the new process's start (about 1-2 s here)
     assert p["command_timeouts"] >= 300, p
@@ -188,7 +188,7 @@ def test_plant_killed_controller_goes_safe_and_follows_the_restarted_plant(
         Start("plant2", "plant", [*RT, "--duration", "2.5", "--run-id", "2"]),
         Wait("plant2"), Wait("ctl", 30.0)])
     c = r.controller("ctl")
-    assert r.returncodes["ctl"] == 0 and r.returncodes["plant2"] == 0, r.stderr
+    assert r.returncodes["ctl"] == 0 and r.returncodes["plant2"] == 0, r.log_tails
     assert c["safe_entries"] >= 1 and c["final_mode"] == "ACTIVE", c
     assert r.plant("plant2")["steps"] >= 2499
     ROWS["plant killed, restarted"] = {

@@ -9,23 +9,20 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from firmware_py.core.controllers import ControllerKind
 from plant_emulator.closed_loop import run_closed_loop
-from plant_emulator.hil import NETNS_SETUP, UDP_SPEC
+from plant_emulator.harness import netns_unavailable_reason
 from plant_emulator.hil import main as hil_main
 from plant_emulator.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-needs_netns = pytest.mark.skipif(
-    os.geteuid() != 0 or shutil.which("unshare") is None,
-    reason="needs root and unshare for a private network namespace")
+_NO_NETNS = netns_unavailable_reason()
+needs_netns = pytest.mark.skipif(_NO_NETNS is not None, reason=str(_NO_NETNS))
 
 
 class HilSuite:
@@ -64,7 +61,7 @@ class HilSuite:
 
 @needs_netns
 class TestHilUdpMulticastNetns(HilSuite):
-    BUS = "auto" if not Path("/sys/class/net/vcan0").exists() else "netns"
+    BUS = "netns"
 
 
 @pytest.mark.socketcan
@@ -87,37 +84,26 @@ class TestHilSocketCan(HilSuite):
 
 
 @needs_netns
-def test_python_can_logger_and_cantools_decode_a_live_run(tmp_path: Path) -> None:
-    """python -m can.logger records a live HIL run (candump log format) inside the namespace,
-    and `cantools decode` with the DBC reads it."""
+def test_candump_option_records_a_live_run_that_cantools_decodes(tmp_path: Path) -> None:
+    """seat-hil --candump: python -m can.logger records the live run inside the namespace
+    (candump log format), and `cantools decode` with the DBC reads it."""
     log = tmp_path / "live.log"
-    out = tmp_path / "hil"
-    # A background job of sh ignores SIGINT, and can.logger flushes only on KeyboardInterrupt:
-    # so a small Python driver inside the namespace starts it and stops it with SIGINT.
-    driver = (
-        "import signal, subprocess, sys, time\n"
-        f"log = subprocess.Popen([sys.executable, '-m', 'can.logger', '-i', 'udp_multicast', "
-        f"'-c', '{UDP_SPEC.split(':', 1)[1]}', '-f', '{log}'])\n"
-        "time.sleep(1.5)\n"
-        f"rc = subprocess.call([sys.executable, '-m', 'plant_emulator.hil', '--bus', "
-        f"'{UDP_SPEC}', '--mode', 'lockstep', '--duration', '0.3', '--out', '{out}'])\n"
-        "time.sleep(0.5)\n"
-        "log.send_signal(signal.SIGINT)\n"
-        "log.wait(timeout=20)\n"
-        "sys.exit(rc)\n")
-    script = f"{NETNS_SETUP} && exec {sys.executable} -c \"$0\""
-    subprocess.run(["unshare", "-n", "sh", "-c", script, driver], check=True, timeout=300)
+    rc = hil_main(["--out", str(tmp_path / "hil"), "--mode", "lockstep", "--duration", "0.3",
+                   "--candump", str(log)])
+    assert rc == 0
     decoded = subprocess.run(["cantools", "decode", str(ROOT / "dbc" / "seat.dbc")],
                              input=log.read_text(), capture_output=True, text=True, check=True)
     assert decoded.stdout.count("SEAT_SENSORS_A(") >= 250
     assert "SEAT_SPOOL_CMD(" in decoded.stdout and "EchoStep:" in decoded.stdout
 
 
-def test_no_bus_message_says_what_to_do(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+def test_no_bus_message_says_what_to_do(monkeypatch: pytest.MonkeyPatch, capsys,
+                                        tmp_path: Path) -> None:
     import plant_emulator.hil as hil
 
     monkeypatch.setattr(hil, "has_vcan0", lambda: False)
-    monkeypatch.setattr(hil, "can_make_netns", lambda: False)
-    assert hil.main(["--out", "/tmp/unused-hil", "--duration", "1"]) == 3
+    monkeypatch.setattr(hil, "netns_unavailable_reason", lambda: "not root")
+    out = tmp_path / "hil"
+    assert hil.main(["--out", str(out), "--duration", "1"]) == 3
     err = capsys.readouterr().err
     assert "ip link add dev vcan0 type vcan" in err and "vcan-vm" in err

@@ -10,6 +10,7 @@ import pytest
 
 from firmware_py.core.errors import HilError
 from plant_emulator import jitter
+from plant_emulator.harness import Start
 
 CYCLICTEST_HIST = """\
 # /dev/cpu_dma_latency set to 0us
@@ -116,16 +117,20 @@ def test_cyclictest_command_uses_our_period_priority_and_cpu(tmp_path: Path) -> 
     assert "-p" not in jitter.cyclictest_command(1.0, None, None, tmp_path / "h")
 
 
-def test_hil_script_runs_both_processes_in_the_namespace(tmp_path: Path) -> None:
+def test_hil_plan_runs_both_processes_with_the_settings(tmp_path: Path) -> None:
     o = jitter.JitterOptions(duration_s=5, out=tmp_path, spin_us=30, align_us=40)
-    s = jitter.hil_script(o, tmp_path)
-    assert s.startswith("ip link set lo up")
-    for piece in ("seat-controller", "--wake deadline", "--align-us 40", "--spin-us 30",
-                  "--priority 80", "--cpu 1", "seat-plant", "--priority 79", "--cpu 0",
-                  "--cycles-out"):
-        assert piece in s
-    assert jitter.netns_prefix(True) == ["unshare", "-n"]
-    assert jitter.netns_prefix(False) == ["unshare", "-r", "-n"]
+    plan = jitter.hil_plan(o, tmp_path)
+    starts = {s.name: s for s in plan if isinstance(s, Start)}
+    assert [s.kind for s in starts.values()] == ["controller", "plant"]
+    ctl, plant = " ".join(starts["controller"].args), " ".join(starts["plant"].args)
+    for piece in ("--wake deadline", "--align-us 40", "--spin-us 30", "--priority 80",
+                  "--cpu 1", "--cycles-out"):
+        assert piece in ctl
+    for piece in ("--priority 79", "--cpu 0", "--duration 5"):
+        assert piece in plant
+    # the plant starts only once the controller's bus is open, and both are waited for
+    kinds = [type(s).__name__ for s in plan]
+    assert kinds == ["Start", "WaitLine", "Start", "Wait", "Wait"]
 
 
 def test_help_names_the_options(capsys: pytest.CaptureFixture[str]) -> None:
@@ -163,8 +168,8 @@ def test_a_run_without_privileges_reports_them_and_still_summarises(
                         lambda o, out: (None, "cyclictest could not run: no permission"))
     seen: dict[str, object] = {}
 
-    def fake_hil(o: jitter.JitterOptions, out: Path, is_root: bool) -> None:
-        seen.update(priority=o.priority, plant_priority=o.plant_priority, is_root=is_root)
+    def fake_hil(o: jitter.JitterOptions, out: Path) -> None:
+        seen.update(priority=o.priority, plant_priority=o.plant_priority)
         period = 1_000_000
         deadline = np.arange(100, dtype=np.int64) * period
         sent = deadline + 300_000
@@ -178,7 +183,7 @@ def test_a_run_without_privileges_reports_them_and_still_summarises(
 
     monkeypatch.setattr(jitter, "run_hil", fake_hil)
     r = jitter.run_jitter(jitter.JitterOptions(duration_s=0.1, out=tmp_path))
-    assert seen == {"priority": None, "plant_priority": None, "is_root": False}
+    assert seen == {"priority": None, "plant_priority": None}
     assert r["controller"]["missed_deadlines"] == 1
     assert r["controller"]["miss_rate"] == pytest.approx(0.01)
     assert r["cyclictest"] == {} and r["ratios"] == {}

@@ -64,7 +64,7 @@ def test_soak(tmp_path: Path) -> None:
     out = os.environ.get("SEAT_SOAK_OUT")
     if out:
         Path(out).write_text(json.dumps(figures, indent=2) + "\n")
-    assert r.returncodes["plant"] == 0 and r.returncodes["ctl"] == 0, r.stderr
+    assert r.returncodes["plant"] == 0 and r.returncodes["ctl"] == 0, r.log_tails
     assert p["steps"] >= int(SOAK_S * 1000) - 1, figures
     assert rec["dropped"] == 0 and logged == sent, figures
     assert rss and rss[-1] - warm <= FLAT_KB, figures
