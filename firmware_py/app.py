@@ -1,152 +1,124 @@
-"""The firmware's per-cycle logic without the bus: frames in, checked, controlled, command out.
+"""The firmware's per-cycle logic without the bus: a reading in, checked, controlled, a command
+out.
 
-`ControllerApp` is what the 1 kHz loop (`firmware_py.runtime.cli`) runs each cycle, and what the
-in-process closed loop (`seat-sim run`) runs with the same objects, so the two differ only in
-how frames travel. Pure: no clock (time is the plant's step count times the period), no I/O.
+`ControllerApp.cycle` is what the 1 kHz loop (firmware_py.runtime.loop) runs each period with
+what the link took off the bus, and what the in-process closed loop (`seat-sim run`) runs with
+the plant's readings directly, so the two differ only in how the reading travels. Pure: no
+clock (time is the plant's step count times the period), no I/O.
+
+Freshness (docs/SAFETY.md, "What the receiver accepts"): a reading is applied only when its
+PlantStep is newer than the newest one applied (mod 2^16, by less than half the range): the
+plant's step is the freshness value, as AUTOSAR SecOC uses one. An older or repeated step is
+refused (fault BAD_COUNTER), whatever its E2E counter says (a frame recorded 15 steps ago has a
+matching counter again). A plant that really restarted is recognised by what a replay cannot
+fake cheaply: its old sequence stops, so the controller goes SAFE on stale data first (6 ms),
+and only while not in control (INIT or SAFE) does a new sequence of `RESYNC_READINGS`
+consecutive steps replace the old reference; control then resumes after the usual recovery
+(`recover_good_cycles`). A replayed frame in control is refused and can at most make the seat
+go SAFE, never be applied.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from firmware_py.core.controllers import ControllerConfig, ControllerDiagnostics, SeatController
 from firmware_py.core.safety import SafetyMonitor, SafetyParams
 from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
-from firmware_py.link.codec import (
-    HIL_SYNC,
-    SENSORS_A,
-    SENSORS_B,
-    DecodedFrame,
-    RejectedFrame,
-    RejectReason,
-    SensorAssembler,
-)
-from firmware_py.link.e2e import E2EStatus
 
-_REJECT_FAULT = {
-    RejectReason.WRONG_CRC: FaultCode.BAD_CRC,
-    RejectReason.BAD_COUNTER: FaultCode.BAD_COUNTER,
-    RejectReason.OUT_OF_RANGE: FaultCode.OUT_OF_RANGE,
-}
-_E2E_FAULT = {E2EStatus.WRONG_SEQUENCE: FaultCode.BAD_COUNTER,
-              E2EStatus.REPEATED: FaultCode.BAD_COUNTER,
-              E2EStatus.WRONG_CRC: FaultCode.BAD_CRC}
+STEP_MODULUS = 1 << 16  # PlantStep / EchoStep (dbc/seat.dbc) wrap here
+#: Consecutive plant steps of a new sequence (each the previous + 1, all refused as not newer)
+#: that replace the freshness reference while out of control: a restarted plant. Ten steps
+#: are 10 ms of a plant that is there, against the 6 ms that a stale stream takes to SAFE.
+RESYNC_READINGS = 10
 
 
-@dataclass(frozen=True, slots=True)
-class CycleOutput:
-    """What one cycle sends."""
+class CycleOutput(NamedTuple):
+    """What one cycle sends (a NamedTuple: built every cycle, it must be cheap)."""
 
     spool_command_m: float
     mode: Mode
     fault: FaultCode
-    echo_step: int
+    echo_step: int  # the PlantStep this command answers (0..65535)
     diagnostics: ControllerDiagnostics | None
 
 
-@dataclass
 class AppCounters:
-    cycles: int = 0
-    readings: int = 0
-    stale_cycles: int = 0
-    rejected: dict[str, int] = field(default_factory=dict)
-    e2e_dropped: int = 0
-    old_readings: int = 0  # readings whose PlantStep was not newer than the last applied
-    internal_faults: int = 0  # the law raised or returned a non-finite command
+    """What the app counted since it started (plain attributes: incremented every cycle)."""
+
+    __slots__ = ("cycles", "readings", "stale_cycles", "old_readings", "internal_faults",
+                 "restarts")
+
+    def __init__(self) -> None:
+        self.cycles = 0
+        self.readings = 0
+        self.stale_cycles = 0
+        self.old_readings = 0  # readings whose PlantStep was not newer than the newest applied
+        self.internal_faults = 0  # the law raised or returned a non-finite command
+        self.restarts = 0  # new plant sequences adopted (RESYNC_READINGS)
+
+    def as_dict(self) -> dict[str, int]:
+        return {k: getattr(self, k) for k in self.__slots__}
 
 
 class ControllerApp:
-    """Safety monitor around the seat controller, fed with frames or with readings."""
+    """The safety monitor around the seat controller, one cycle at a time."""
 
     def __init__(self, controller: ControllerConfig | None = None,
                  safety: SafetyParams | None = None, *, period_s: float) -> None:
         self.controller = SeatController(controller)
         self.safety = SafetyMonitor(safety, period_s=period_s)
         self.period_s = period_s
-        self.assembler = SensorAssembler()
         self.counters = AppCounters()
-        self._pending: SensorReading | None = None
-        self._pending_fault = FaultCode.NONE
         self._last_meas: Measurements | None = None
-        self._last_step = 0
         self._newest_step: int | None = None
-        self._refused_step: int | None = None
+        self._echo_step = 0
+        self._candidate_step = -1
+        self._candidate_run = 0
         # The reference's clock is the plant's: the newest fresh PlantStep, unwrapped from 16
-        # bits, plus the cycles since it. Counting the controller's own cycles instead shifts a
-        # sine reference against the plant (the cycles before the plant starts, the periods a
-        # real-time plant skips). A plant restart restarts the clock with the plant; joining a
-        # running plant, the clock knows its time only modulo 65.536 s (the counter's range).
+        # bits, plus one period per cycle without one. Counting the controller's own cycles
+        # instead shifts a sine reference against the plant (the cycles before the plant
+        # starts, the periods a real-time plant skips). A restart restarts the clock with the
+        # plant; joining a running plant, the clock knows its time only modulo 65.536 s.
         self._plant_steps = 0
         self._ref_steps = -1
-        self.run_id: int | None = None
 
-    # --- input ----------------------------------------------------------------------------
-    def on_frame(self, frame: DecodedFrame | RejectedFrame) -> None:
-        """Offer one received frame; bad frames are counted and refused, never applied."""
-        if isinstance(frame, RejectedFrame):
-            key = frame.reason.value
-            self.counters.rejected[key] = self.counters.rejected.get(key, 0) + 1
-            if frame.name in (SENSORS_A, SENSORS_B):
-                self._pending_fault = _REJECT_FAULT.get(frame.reason, FaultCode.OUT_OF_RANGE)
-            return
-        if frame.name == HIL_SYNC:
-            return
-        if frame.e2e is not None and not frame.e2e.is_data_usable:
-            self.counters.e2e_dropped += 1
-            self._pending_fault = _E2E_FAULT.get(frame.e2e, FaultCode.BAD_COUNTER)
-            return
-        reading = self.assembler.push(frame)
-        if reading is not None:
-            self._pending = reading
-
-    def on_reading(self, reading: SensorReading) -> None:
-        """Offer a complete reading directly (the in-process loop: no frames)."""
-        self._pending = reading
-
-    @property
-    def has_reading(self) -> bool:
-        """A complete reading is waiting for the next cycle (the frame-wake loop starts one)."""
-        return self._pending is not None
-
-    def discard_reading(self) -> None:
-        """Forget the waiting reading unanswered (grid alignment before the loop starts)."""
-        self._pending = None
-
-    # --- one cycle --------------------------------------------------------------------------
-    def cycle(self) -> CycleOutput:
-        """Run one control period on the newest reading since the last cycle (if any)."""
+    def cycle(self, reading: SensorReading | None,
+              link_fault: FaultCode = FaultCode.NONE) -> CycleOutput:
+        """One control period on the newest reading since the last one (None: none came;
+        `link_fault` says why frames were refused, if they were)."""
         c = self.counters
         c.cycles += 1
-        reading, self._pending = self._pending, None
-        fault = self._pending_fault
-        self._pending_fault = FaultCode.NONE
-        if reading is not None and not self._is_fresh(reading.step):
-            c.old_readings += 1
-            reading, fault = None, FaultCode.BAD_COUNTER
+        safety = self.safety
+        fault = link_fault
+        if reading is not None:
+            self._echo_step = reading.step
+            if not self._is_fresh(reading.step):
+                c.old_readings += 1
+                reading, fault = None, FaultCode.BAD_COUNTER
         self._ref_steps = self._plant_steps if reading is not None else self._ref_steps + 1
         if reading is not None:
             c.readings += 1
-            fault = self.safety.plausibility(reading.measurements, self.safety.last_command_m)
+            fault = safety.plausibility(reading.measurements, safety.last_command_m)
             if fault is FaultCode.NONE:
                 self._last_meas = reading.measurements
-                self._last_step = reading.step
         else:
             c.stale_cycles += 1
             if fault is FaultCode.NONE:
                 fault = FaultCode.SENSOR_STALE
-        decision = self.safety.decide(reading is not None, fault)
+        decision = safety.decide(reading is not None, fault)
         if decision.reset_controller:
             self.controller.reset()
-        wanted = self.safety.params.safe_command_m
+        wanted = safety.params.safe_command_m
         diag = None
         meas = self._last_meas
-        t_s = self._ref_steps * self.period_s
         if meas is not None:
             try:
                 if decision.use_controller:
-                    wanted, diag = self.controller.step(meas, t_s, self.period_s,
-                                                        self.safety.authority())
+                    wanted, diag = self.controller.step(
+                        meas, self._ref_steps * self.period_s, self.period_s,
+                        safety.authority())
                     if not math.isfinite(wanted):
                         raise FloatingPointError(f"spool command {wanted!r}")
                 elif decision.mode is Mode.INIT and reading is not None:
@@ -155,25 +127,36 @@ class ControllerApp:
                 # An internal fault is a defined state, not a crash: SAFE at once, and the
                 # law is reset before control resumes (SAFE -> ACTIVE resets it).
                 c.internal_faults += 1
-                wanted, diag = self.safety.params.safe_command_m, None
-                decision = self.safety.decide_internal_fault()
-        command = self.safety.limit(wanted, decision, self.period_s)
-        # echo the newest fresh step even when its reading was refused: the answer to it
-        echo = self._newest_step if self._newest_step is not None else self._last_step
-        return CycleOutput(command, decision.mode, decision.fault, echo, diag)
+                wanted, diag = safety.params.safe_command_m, None
+                decision = safety.decide_internal_fault()
+        command = safety.limit(wanted, decision, self.period_s)
+        return CycleOutput(command, decision.mode, decision.fault, self._echo_step, diag)
 
     def _is_fresh(self, step: int) -> bool:
-        """True when PlantStep `step` is newer than the last one applied (mod 2^16, by less
-        than half the range). A late or repeated reading is refused; two refused readings of
-        consecutive steps are a new sequence (the plant restarted) and are followed."""
+        """PlantStep `step` is newer than the newest applied (module docstring)."""
         newest = self._newest_step
-        if newest is not None and 1 <= (step - newest) % 65536 < 32768:
-            self._plant_steps += (step - newest) % 65536
-        elif newest is None or (self._refused_step is not None
-                                and (step - self._refused_step) % 65536 == 1):
-            self._plant_steps = step  # the first reading, or the plant restarted
-        else:
-            self._refused_step = step
-            return False
-        self._newest_step, self._refused_step = step, None
-        return True
+        if newest is None:
+            self._adopt(step)
+            return True
+        delta = (step - newest) % STEP_MODULUS
+        if 1 <= delta < STEP_MODULUS // 2:
+            self._plant_steps += delta
+            self._newest_step = step
+            self._candidate_run = 0
+            return True
+        if self.safety.mode in (Mode.INIT, Mode.SAFE):
+            if self._candidate_run and step == (self._candidate_step + 1) % STEP_MODULUS:
+                self._candidate_run += 1
+            else:
+                self._candidate_run = 1
+            self._candidate_step = step
+            if self._candidate_run >= RESYNC_READINGS:
+                self.counters.restarts += 1
+                self._adopt(step)
+                return True
+        return False
+
+    def _adopt(self, step: int) -> None:
+        self._newest_step = step
+        self._plant_steps = step  # the plant's clock restarts with it
+        self._candidate_run = 0

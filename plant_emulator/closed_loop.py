@@ -67,8 +67,7 @@ def run_closed_loop(scenario: Scenario, kind: ControllerKind,
     force = np.full(n, np.nan)
     previous = 0.0
     for i in range(n):
-        app.on_reading(SensorReading(plant_run.measure(), i % 65536))
-        out = app.cycle()
+        out = app.cycle(SensorReading(plant_run.measure(), i % 65536))
         if out.diagnostics is not None:
             d = out.diagnostics
             s[i], phi[i], force[i] = d.s, d.phi, d.force_desired_n

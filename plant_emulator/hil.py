@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware_py.core.errors import HilError, UnavailableError, UsageError
+from firmware_py.runtime.cli import READY_LINE
 from firmware_py.runtime.command import (
     CommandParser,
     add_common_options,
@@ -46,8 +47,6 @@ from plant_emulator.harness import (
     run_plan,
 )
 from plant_emulator.scenario import add_scenario_arguments, scenario_arguments, scenario_from_args
-
-READY_LINE = "seat-controller: bus"  # what seat-controller logs once its bus is open
 
 
 def timeout_scale() -> float:

@@ -44,7 +44,7 @@ from firmware_py.runtime.command import (
     prepare_output_dir,
     run_command,
 )
-from firmware_py.runtime.timing import CONTROL_PERIOD_NS
+from firmware_py.runtime.timing import CONTROL_PERIOD_NS, PERCENTILES, percentiles
 from plant_emulator.harness import (
     Start,
     Step,
@@ -56,7 +56,6 @@ from plant_emulator.harness import (
 from plant_emulator.hil import READY_LINE
 
 PERIOD_US = CONTROL_PERIOD_NS // 1000
-PERCENTILES = (50.0, 90.0, 99.0, 99.9)
 DEFAULT_BUS = "udp_multicast:239.74.163.2"
 HISTOGRAM_LIMIT_US = 10_000  # cyclictest -h: samples above land in its overflow count
 COMPUTE_TARGET_P99_US = 100.0  # issue targets (docs/TIMING.md)
@@ -66,16 +65,6 @@ FLOOR_PRIORITY = 80  # cyclictest's priority when the loop under test runs witho
 
 
 # --- statistics ----------------------------------------------------------------------------
-def percentiles(values_us: np.ndarray) -> dict[str, float]:
-    """p50, p90, p99, p99.9 and max [us] of a sample ({} when empty)."""
-    a = np.asarray(values_us, dtype=float)
-    if a.size == 0:
-        return {}
-    q = np.percentile(a, PERCENTILES)
-    return {"p50": float(q[0]), "p90": float(q[1]), "p99": float(q[2]), "p99_9": float(q[3]),
-            "max": float(a.max()), "n": int(a.size)}
-
-
 def histogram_percentiles(counts: np.ndarray, overflows: int, max_us: float) -> dict[str, float]:
     """Percentiles of a 1 us histogram (bin i = latencies in [i, i+1) us) whose `overflows`
     samples lie above its last bin, as cyclictest reports them: the value is the bin's lower

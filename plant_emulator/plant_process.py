@@ -21,29 +21,30 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-from firmware_py.core.errors import HilError, SeatError
-from firmware_py.core.signals import Mode
-from firmware_py.link.codec import (
-    PLANT_RX_NAMES,
-    SPOOL_CMD,
-    DecodedFrame,
-    FrameCodec,
-    decode_command,
-    load_database,
+from firmware_py.core.errors import HilError, UsageError
+from firmware_py.runtime.command import (
+    CommandParser,
+    add_common_options,
+    atomic_path,
+    prepare_output_dir,
+    run_command,
+    write_atomic,
 )
 from firmware_py.runtime.timing import (
     CONTROL_PERIOD_NS,
     CONTROL_PERIOD_S,
     RateKeeper,
+    percentiles,
     setup_realtime,
 )
 from plant_emulator.faults import FaultInjector, add_fault_arguments, faults_from_args
@@ -54,46 +55,31 @@ from plant_emulator.scenario import (
     scenario_from_args,
 )
 
-if TYPE_CHECKING:  # typing only: `can` is imported by canlink alone, at run time
-    from firmware_py.link.canlink import CanLink
-
+log = logging.getLogger("seat.plant")
 SYNC_EVERY_STEPS = 100  # SEAT_HIL_SYNC at 100 ms
 
 
-@dataclass
-class CommandState:
-    """The newest valid command and what the plant knows of it."""
-
-    spool_m: float = 0.0
-    mode: Mode = Mode.INIT
-    echo_step: int = -1
-    received_ns: int = 0
-    received: int = 0
-
-
-@dataclass
 class PlantStats:
-    steps: int = 0
-    commands_on_time: int = 0
-    commands_lost: int = 0
-    command_timeouts: int = 0
-    safe_steps: int = 0
-    latency_ns: list[int] = field(default_factory=list)
+    """What the plant counted over the run."""
+
+    def __init__(self, steps: int) -> None:
+        self.steps = 0
+        self.commands_on_time = 0
+        self.commands_lost = 0
+        self.command_timeouts = 0
+        self.safe_steps = 0
+        self.latency_ns = np.zeros(max(steps, 1), dtype=np.int64)  # preallocated, per step
+        self.n_latency = 0
 
     def report(self) -> dict[str, object]:
-        lat = np.asarray(self.latency_ns, dtype=float) / 1e3
-        pct: dict[str, float] = {}
-        if lat.size:
-            q = np.percentile(lat, [50, 90, 99, 99.9])
-            pct = {"p50": float(q[0]), "p90": float(q[1]), "p99": float(q[2]),
-                   "p99_9": float(q[3]), "max": float(lat.max()), "n": int(lat.size)}
         return {"steps": self.steps, "commands_on_time": self.commands_on_time,
                 "frames_lost": self.commands_lost, "command_timeouts": self.command_timeouts,
-                "safe_steps": self.safe_steps, "command_latency_us": pct}
+                "safe_steps": self.safe_steps,
+                "command_latency_us": percentiles(self.latency_ns[:self.n_latency] / 1e3)}
 
 
 class PlantProcess:
-    def __init__(self, plant_run: PlantRun, link: CanLink, lockstep: bool, run_id: int,
+    def __init__(self, plant_run: PlantRun, link: Any, lockstep: bool, run_id: int,
                  window_ns: int, timeout_steps: int, faults: FaultInjector,
                  lockstep_timeout_s: float = 5.0) -> None:
         self.plant_run = plant_run
@@ -104,84 +90,63 @@ class PlantProcess:
         self.timeout_steps = timeout_steps
         self.faults = faults
         self.lockstep_timeout_s = lockstep_timeout_s
-        self.cmd = CommandState()
-        self.stats = PlantStats()
+        self.stats = PlantStats(plant_run.scenario.steps)
         self.running = True
-        self.sent_ns = 0
+        self.overruns = 0
 
     def _send_sync(self, is_running: bool) -> None:
-        self.link.send_sync(self.run_id, self.lockstep, is_running, self.plant_run.scenario.code,
-                            CONTROL_PERIOD_S)
-
-    def _take(self, item: tuple[float, DecodedFrame], step: int) -> bool:
-        """Apply a received command frame; True when it answers `step`."""
-        _, frame = item
-        if frame.name != SPOOL_CMD:
-            return False
-        c = decode_command(frame)
-        now = time.monotonic_ns()
-        self.cmd = CommandState(c.command.spool_command_m, Mode(c.mode), c.echo_step, now,
-                                self.cmd.received + 1)
-        if c.echo_step == step % 65536:
-            self.stats.latency_ns.append(now - self.sent_ns)
-            return True
-        return False
-
-    def _wait_for(self, step: int, until_ns: int) -> bool:
-        while True:
-            remaining = until_ns - time.monotonic_ns()
-            if remaining <= 0:
-                return False
-            item = self.link.recv(remaining / 1e9)
-            if item is not None and self._take(item, step):
-                return True
+        self.link.send_sync(self.run_id, self.lockstep, is_running,
+                            self.plant_run.scenario.code, CONTROL_PERIOD_S)
 
     def run(self) -> None:
-        plant_run = self.plant_run
+        run, link, faults, stats = self.plant_run, self.link, self.faults, self.stats
+        rx = link.receiver
         rk = RateKeeper(period_ns=CONTROL_PERIOD_NS)
         rk.start()
         self._send_sync(True)
         last_good_step = 0
-        while self.running and not plant_run.is_done:
-            n = plant_run.step_index
+        while self.running and not run.is_done:
+            n = run.step_index
             if not self.lockstep:
                 rk.wait()
             tick = time.monotonic_ns()
-            meas = self.faults.measurement(plant_run.measure(), n)
-            previous = self.cmd.spool_m
-            self.sent_ns = time.monotonic_ns()
-            for frame_id, data in self.faults.frames(self.link.codec.encode_sensors(
-                    meas, n % 65536, self.faults.counter(n)), n):
-                self.link.send(frame_id, data)
+            meas = faults.measurement(run.measure(), n)
+            previous = rx.spool_m
+            sent_ns = time.monotonic_ns()
+            for frame_id, data in faults.frames(link.sensor_frames(meas, n, faults.counter(n)),
+                                                n):
+                link.send(frame_id, data)
             if n % SYNC_EVERY_STEPS == 0:
                 self._send_sync(True)
             if self.lockstep:
                 # a step whose frames a fault removed or damaged gets no answer: wait briefly
-                wait_s = self.lockstep_timeout_s if self.faults.last_was_intact else 0.05
-                on_time = self._wait_for(n, time.monotonic_ns() + int(wait_s * 1e9))
-                if not on_time and self.faults.last_was_intact:
+                wait_s = self.lockstep_timeout_s if faults.last_was_intact else 0.05
+                on_time = link.wait_command(n, time.monotonic_ns() + int(wait_s * 1e9))
+                if not on_time and faults.last_was_intact:
                     raise HilError(f"lockstep: no command for step {n} within "
-                                    f"{self.lockstep_timeout_s} s: is seat-controller running "
-                                    "on the same bus, in lockstep mode?")
+                                   f"{self.lockstep_timeout_s} s: is seat-controller running "
+                                   "on the same bus, in lockstep mode?")
                 switch_s = 0.0
             else:
-                on_time = self._wait_for(n, tick + self.window_ns)
-                switch_s = min(max((self.cmd.received_ns - tick) / 1e9, 0.0), CONTROL_PERIOD_S)
+                on_time = link.wait_command(n, tick + self.window_ns)
+                switch_s = min(max((rx.received_ns - tick) / 1e9, 0.0), CONTROL_PERIOD_S)
             if on_time:
-                self.stats.commands_on_time += 1
+                stats.commands_on_time += 1
+                stats.latency_ns[stats.n_latency] = rx.received_ns - sent_ns
+                stats.n_latency += 1
                 last_good_step = n
             else:
-                self.stats.commands_lost += 1
+                stats.commands_lost += 1
             timed_out = n - last_good_step > self.timeout_steps
             if timed_out:
-                self.stats.command_timeouts += 1
-            safe = timed_out or self.cmd.mode in PASSIVE_MODES
-            self.stats.safe_steps += int(safe)
+                stats.command_timeouts += 1
+            safe = timed_out or rx.mode in PASSIVE_MODES
+            stats.safe_steps += int(safe)
             if on_time and not self.lockstep:
-                plant_run.apply(self.cmd.spool_m, safe, previous, switch_s)
+                run.apply(rx.spool_m, safe, previous, switch_s)
             else:
-                plant_run.apply(self.cmd.spool_m, safe)
-            self.stats.steps += 1
+                run.apply(rx.spool_m, safe)
+            stats.steps += 1
             if not self.lockstep:
                 rk.finish_cycle()
         for _ in range(5):
@@ -191,9 +156,12 @@ class PlantProcess:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="seat-plant", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = CommandParser(prog="seat-plant", description=__doc__,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_common_options(p)
     p.add_argument("--bus", required=True, help="bus spec (socketcan:vcan0, udp_multicast:...)")
+    p.add_argument("--link", choices=("lean", "python-can"), default="lean",
+                   help="frame path: raw sockets and the compiled codec, or python-can")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
     add_scenario_arguments(p)
     p.add_argument("--run-id", type=int, default=1)
@@ -210,17 +178,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        scenario = scenario_from_args(args)
-        faults = faults_from_args(args)
-        from firmware_py.link.canlink import CanLink
+def _check(args: argparse.Namespace) -> None:
+    if not 0 <= args.run_id <= 0xFFFF:
+        raise UsageError(f"--run-id: must be in 0..65535, got {args.run_id}")
+    if not 0 < args.command_window_us < 1000:
+        raise UsageError(f"--command-window-us: must be in 1..999, got {args.command_window_us}")
+    if args.command_timeout_ms < 1:
+        raise UsageError(f"--command-timeout-ms: must be >= 1, got {args.command_timeout_ms}")
+    if not args.lockstep_timeout > 0:
+        raise UsageError(f"--lockstep-timeout: must be > 0 s, got {args.lockstep_timeout}")
 
-        link = CanLink.open(args.bus, FrameCodec(load_database()), PLANT_RX_NAMES)
-    except SeatError as err:
-        print(f"seat-plant: {err}", file=sys.stderr)
-        return err.exit_code
+
+def _write_outputs(out: Path, plant_run: PlantRun, report: dict[str, Any]) -> None:
+    tmp = atomic_path(out / "truth.npz")
+    np.savez_compressed(tmp, **plant_run.log.columns())  # type: ignore[arg-type]
+    os.replace(tmp, out / "truth.npz")
+    write_atomic(out / "metrics.json", json.dumps(plant_run.metrics(), indent=2) + "\n")
+    write_atomic(out / "plant.json", json.dumps(report, indent=2) + "\n")
+
+
+def _run(args: argparse.Namespace) -> int:
+    _check(args)
+    scenario = scenario_from_args(args)
+    faults = faults_from_args(args)
+    out = prepare_output_dir(args.out, "--out") if args.out is not None else None
+    from firmware_py.link.node import open_plant_link
+
+    link = open_plant_link(args.bus, path=args.link)
     plant_run = PlantRun(scenario)
     proc = PlantProcess(plant_run, link, args.mode == "lockstep", args.run_id,
                         args.command_window_us * 1000, args.command_timeout_ms, faults,
@@ -232,28 +216,30 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     rt = setup_realtime(args.priority, args.cpu, lock_memory=args.priority is not None)
-    print(f"seat-plant: {scenario.label()}, {scenario.duration_s:g} s, bus {args.bus}, "
-          f"mode {args.mode}; real-time: {rt.summary()}", file=sys.stderr, flush=True)
-    rc = 0
+    log.info("%s, %g s, bus %s (%s link), mode %s; real-time: %s", scenario.label(),
+             scenario.duration_s, link.description, args.link, args.mode, rt.summary())
     try:
         proc.run()
-    except SeatError as err:
-        print(f"seat-plant: {err}", file=sys.stderr)
-        rc = err.exit_code
     finally:
+        # the run is over: a late SIGTERM must not kill it while it writes its outputs
+        # (firmware_py.runtime.cli says why ignoring, not handling)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         report = proc.stats.report()
-        report.update(mode=args.mode, bus=args.bus, overruns=getattr(proc, "overruns", 0),
-                      link=link.counters, faults=faults.describe(),
-                      endstop_hits=plant_run.endstop_hits)
+        report.update(mode=args.mode, bus=link.description, link_path=args.link,
+                      overruns=proc.overruns, link=link.counters, faults=faults.describe(),
+                      endstop_hits=plant_run.endstop_hits, interrupted=not proc.running,
+                      steps_planned=scenario.steps)
         link.close()
-        if args.out is not None and plant_run.log.count > 10:
-            args.out.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(args.out / "truth.npz", **plant_run.log.columns())  # type: ignore[arg-type]
-            (args.out / "metrics.json").write_text(json.dumps(plant_run.metrics(), indent=2) + "\n")
-            (args.out / "plant.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"seat-plant: {report['steps']} steps, {report['frames_lost']} commands lost, "
-          f"{report['command_timeouts']} timeout steps", file=sys.stderr)
-    return rc
+        if out is not None and plant_run.log.count > 10:
+            _write_outputs(out, plant_run, report)
+        log.info("%d steps, %d commands lost, %d timeout steps", report["steps"],
+                 report["frames_lost"], report["command_timeouts"])
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_command("seat-plant", build_parser, _run, argv, handle_sigterm=False)
 
 
 if __name__ == "__main__":

@@ -82,44 +82,58 @@ def test_next_counter_refuses_out_of_range(c: int) -> None:
         next_counter(c)
 
 
-# Each row: a sequence of events, ("c", counter) = check(counter, crc_ok=True),
-# ("x", counter) = check(counter, crc_ok=False), ("n", None) = no_new_data(),
-# and the statuses expected, in order. max_delta_counter = 2.
+# Each row: a sequence of events, ("c", counter) = check(counter, crc_ok=True) and
+# ("x", counter) = check(counter, crc_ok=False) of a frame in the current control period,
+# "|" = end_period() (one per period: None when the period accepted a frame, NO_NEW_DATA and
+# the window widened when not), and the results expected, in order. max_delta_counter = 2.
 SEQUENCES = [
     ("first frame is OK", [("c", 5)], [OK]),
-    ("consecutive", [("c", 0), ("c", 1), ("c", 2)], [OK, OK, OK]),
-    ("wrap 14 -> 0", [("c", 13), ("c", 14), ("c", 0), ("c", 1)], [OK, OK, OK, OK]),
-    ("repeated", [("c", 3), ("c", 3), ("c", 4)], [OK, REP, OK]),
+    ("consecutive", [("c", 0), "|", ("c", 1), "|", ("c", 2)], [OK, None, OK, None, OK]),
+    ("wrap 14 -> 0", [("c", 13), "|", ("c", 14), "|", ("c", 0)], [OK, None, OK, None, OK]),
+    ("repeated", [("c", 3), "|", ("c", 3), "|", ("c", 4)], [OK, None, REP, NND, OK]),
     ("one lost, within delta 2", [("c", 3), ("c", 5)], [OK, LOST]),
     ("one lost across the wrap", [("c", 14), ("c", 1)], [OK, LOST]),
     ("two lost, beyond delta 2", [("c", 3), ("c", 6)], [OK, SEQ]),
-    ("resync after wrong sequence", [("c", 3), ("c", 9), ("c", 10)], [OK, SEQ, OK]),
+    # a wrong sequence keeps the reference: the genuine next frame is still OK ...
+    ("an injected wrong counter does not move the reference", [("c", 3), ("c", 9), ("c", 4)],
+     [OK, SEQ, OK]),
+    # ... and two consecutive frames of a new sequence resynchronise
+    ("a new sequence of two resynchronises", [("c", 3), ("c", 9), ("c", 10), ("c", 11)],
+     [OK, SEQ, LOST, OK]),
     ("counter going backwards", [("c", 5), ("c", 4)], [OK, SEQ]),
     ("wrong crc keeps the reference", [("c", 3), ("x", 4), ("c", 5)], [OK, CRC, LOST]),
     ("counter 15 is never valid", [("c", 3), ("c", 15), ("c", 4)], [OK, CRC, OK]),
-    ("no new data", [("c", 3), ("n", None)], [OK, NND]),
-    # each reported gap widens the allowed delta: 2 missing periods + delta 2 = jump of 4
-    ("reported gaps widen the delta", [("c", 3), ("n", None), ("n", None), ("c", 7)],
-     [OK, NND, NND, LOST]),
-    ("... but not without bound", [("c", 3), ("n", None), ("c", 7)], [OK, NND, SEQ]),
+    ("no new data", [("c", 3), "|", "|"], [OK, None, NND]),
+    # each silent period widens the allowed delta: 2 silent periods + delta 2 = jump of 4
+    ("silent periods widen the delta", [("c", 3), "|", "|", "|", ("c", 7)],
+     [OK, None, NND, NND, LOST]),
+    ("... but not without bound", [("c", 3), "|", "|", ("c", 7)], [OK, None, NND, SEQ]),
+    # junk within one period (bad CRCs, a repeated counter) does not widen it: only time does
+    ("junk does not widen the delta", [("c", 3), "|", ("x", 4), ("c", 3), ("x", 6), ("c", 6)],
+     [OK, None, CRC, REP, CRC, SEQ]),
     ("wrong crc before the first frame", [("x", 0), ("c", 0), ("c", 1)], [CRC, OK, OK]),
 ]
 
 
 @pytest.mark.parametrize(("events", "expected"), [row[1:] for row in SEQUENCES],
                          ids=[row[0] for row in SEQUENCES])
-def test_receiver_transitions(events: list[tuple[str, int | None]],
-                              expected: list[E2EStatus]) -> None:
+def test_receiver_transitions(events: list, expected: list[E2EStatus | None]) -> None:
     rx = E2EReceiver(max_delta_counter=2)
-    got = []
-    for kind, counter in events:
-        if kind == "n":
-            got.append(rx.no_new_data())
+    got: list[E2EStatus | None] = []
+    for event in events:
+        if event == "|":
+            got.append(rx.end_period())
         else:
-            assert counter is not None
+            kind, counter = event
             got.append(rx.check(counter, crc_ok=(kind == "c")))
     assert got == expected
-    assert rx.last_status is expected[-1]
+
+
+def test_a_period_with_an_accepted_frame_is_not_no_new_data() -> None:
+    rx = E2EReceiver()
+    rx.check(0, True)
+    assert rx.end_period() is None
+    assert rx.end_period() is NND
 
 
 def test_lost_frames_counted() -> None:
@@ -131,69 +145,30 @@ def test_lost_frames_counted() -> None:
     assert rx.lost_frames == 0
 
 
-def test_allowed_delta_saturates_at_14() -> None:
+@pytest.mark.parametrize("lost", [5, 6, 12])
+def test_lost_frames_within_the_widened_window_are_accepted(lost: int) -> None:
+    """The fuzzer's case: `lost` silent periods, then the plant's next frame (a jump of
+    lost + 1): accepted, not refused as a wrong sequence."""
+    rx = E2EReceiver(max_delta_counter=2)
+    rx.check(14, True)
+    rx.end_period()
+    for _ in range(lost):
+        assert rx.end_period() is NND
+    assert rx.check((14 + lost + 1) % 15, True) is LOST
+
+
+@pytest.mark.parametrize("jump", [0, 1, 7, 14])
+def test_after_a_silence_longer_than_the_counter_any_counter_is_accepted(jump: int) -> None:
+    """Once the window reaches 15 the counter has wrapped in the silence: any counter, also
+    the 'repeated' one, is accepted (the plant's step then decides freshness)."""
     rx = E2EReceiver(max_delta_counter=2)
     rx.check(0, True)
-    for _ in range(40):
-        rx.no_new_data()
-    # delta 14 is the largest distinguishable jump; after a long gap it is accepted
-    assert rx.check(14, True) is LOST
-    assert rx.no_new_or_repeated == 0
-
-
-def test_window_valid_after_consecutive_good() -> None:
-    rx = E2EReceiver(valid_after=3, invalid_after=5)
-    assert not rx.is_valid
-    rx.check(0, True)
-    rx.check(1, True)
-    assert not rx.is_valid
-    rx.check(2, True)
-    assert rx.is_valid
-
-
-def test_window_good_streak_restarts_after_a_bad_one() -> None:
-    rx = E2EReceiver(valid_after=3, invalid_after=5)
-    rx.check(0, True)
-    rx.check(1, True)
-    rx.check(2, False)  # breaks the streak
-    rx.check(2, True)
-    rx.check(3, True)
-    assert not rx.is_valid
-    rx.check(4, True)
-    assert rx.is_valid
-
-
-@pytest.mark.parametrize(
-    "bad",
-    [
-        lambda rx, i: rx.no_new_data(),
-        lambda rx, i: rx.check(0, crc_ok=False),
-        lambda rx, i: rx.check(4, crc_ok=True),  # repeats the last counter
-    ],
-    ids=["missing", "wrong_crc", "repeated"],
-)
-def test_window_invalid_after_five_consecutive_bad(bad) -> None:  # type: ignore[no-untyped-def]
-    rx = E2EReceiver()
-    for c in range(5):
-        rx.check(c, True)
-    assert rx.is_valid
-    for i in range(4):
-        bad(rx, i)
-        assert rx.is_valid, f"went invalid after {i + 1} bad updates"
-    bad(rx, 4)
-    assert not rx.is_valid
-
-
-def test_window_bad_streak_restarts_after_a_good_one() -> None:
-    rx = E2EReceiver()
-    for c in range(3):
-        rx.check(c, True)
-    for _ in range(4):
-        rx.no_new_data()
-    rx.check(3, True)  # gap was reported, so it is OK_SOME_LOST at worst: a good update
-    for _ in range(4):
-        rx.no_new_data()
-    assert rx.is_valid
+    rx.end_period()
+    for _ in range(13):
+        rx.end_period()
+    assert rx.allowed_delta == 15
+    assert rx.check(jump, True) is LOST
+    assert rx.allowed_delta == 2
 
 
 def test_reset_forgets_everything() -> None:
@@ -201,15 +176,10 @@ def test_reset_forgets_everything() -> None:
     for c in range(5):
         rx.check(c, True)
     rx.reset()
-    assert not rx.is_valid
     assert rx.check(9, True) is OK  # first frame again
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [{"max_delta_counter": 0}, {"max_delta_counter": 15}, {"valid_after": 0},
-     {"invalid_after": 0}],
-)
-def test_receiver_parameters_validated(kwargs: dict[str, int]) -> None:
-    with pytest.raises(ConfigError):
-        E2EReceiver(**kwargs)
+@pytest.mark.parametrize("value", [0, 15, 2.0, True])
+def test_receiver_parameters_validated(value: object) -> None:
+    with pytest.raises(ConfigError, match="max_delta_counter"):
+        E2EReceiver(max_delta_counter=value)  # type: ignore[arg-type]

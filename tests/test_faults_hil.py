@@ -18,7 +18,19 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hil_util import Kill, PlanResult, Sleep, Start, Wait, hil_skip_reason, run_hil
+from hil_util import (
+    Kill,
+    PlanResult,
+    Sleep,
+    Start,
+    Wait,
+    WaitLine,
+    hil_skip_reason,
+    run_hil,
+)
+
+CTL_READY = "seat-controller: bus"  # its bus is open
+PLANT_READY = "seat-plant: "  # its first line: the plant is built and runs
 
 pytestmark = [pytest.mark.hil]
 _reason = hil_skip_reason()
@@ -67,7 +79,7 @@ def _row(name: str, r: PlanResult, ctl: str, plant: str) -> dict[str, Any]:
 def _lockstep_run(base: Path, name: str, args: list[str]) -> dict[str, Any]:
     out = base / name.replace(" ", "_").replace("%", "pc").replace("@", "at").replace("/", "")
     r = run_hil(out, [
-        Start("ctl", "controller", ["--mode", "lockstep"]), Sleep(2.0),
+        Start("ctl", "controller", ["--mode", "lockstep"]), WaitLine("ctl", CTL_READY),
         Start("plant", "plant", ["--mode", "lockstep", "--duration", str(LOCKSTEP_S), *args]),
         Wait("plant"), Wait("ctl", 30.0)])
     return _row(name, r, "ctl", "plant")
@@ -138,7 +150,7 @@ RT = ["--mode", "realtime", "--priority", "60"]
 
 def _realtime(tmp_path: Path, name: str, fault_args: list[str]) -> dict[str, Any]:
     r = run_hil(tmp_path, [
-        Start("ctl", "controller", RT), Sleep(2.0),
+        Start("ctl", "controller", RT), WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*RT, "--duration", str(REALTIME_S),
                                  *fault_args]),
         Wait("plant"), Wait("ctl", 30.0)])
@@ -161,9 +173,9 @@ def test_realtime_bus_silence_goes_safe_and_recovers(tmp_path: Path) -> None:
 def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
         tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
-        Start("ctl", "controller", RT), Sleep(2.0),
+        Start("ctl", "controller", RT), WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*RT, "--duration", "6"]),
-        Sleep(2.5), Kill("ctl"), Sleep(0.5),
+        WaitLine("plant", PLANT_READY), Sleep(1.0), Kill("ctl"), Sleep(0.5),
         Start("ctl2", "controller", RT),
         Wait("plant"), Wait("ctl2", 30.0)])
     p, c2 = r.plant("plant"), r.controller("ctl2")
@@ -182,9 +194,9 @@ def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
 def test_plant_killed_controller_goes_safe_and_follows_the_restarted_plant(
         tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
-        Start("ctl", "controller", RT), Sleep(2.0),
+        Start("ctl", "controller", RT), WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*RT, "--duration", "10"]),
-        Sleep(3.5), Kill("plant"), Sleep(0.5),  # seat-plant takes about 2 s to start here
+        WaitLine("plant", PLANT_READY), Sleep(1.5), Kill("plant"), Sleep(0.5),
         Start("plant2", "plant", [*RT, "--duration", "2.5", "--run-id", "2"]),
         Wait("plant2"), Wait("ctl", 30.0)])
     c = r.controller("ctl")

@@ -15,7 +15,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from hil_util import Sleep, Start, Wait, hil_skip_reason, run_hil
+from hil_util import Sleep, Start, Wait, WaitLine, hil_skip_reason, run_hil
 
 from firmware_py.core.signals import Measurements
 from firmware_py.fieldlog import cli as fieldlog
@@ -174,7 +174,7 @@ def test_summarize_names_a_missing_file(tmp_path: Path,
 def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
         Start("log", "logger", ["--flush-s", "0.2", "--summary-s", "1"]),
-        Start("ctl", "controller", ["--mode", "lockstep"]), Sleep(2.0),
+        Start("ctl", "controller", ["--mode", "lockstep"]), WaitLine("ctl", "seat-controller: bus"),
         Start("plant", "plant", ["--mode", "lockstep", "--duration", "2"]),
         Wait("plant"), Wait("ctl", 30.0), Sleep(0.5)])  # the logger is stopped by the driver
     rec = json.loads((tmp_path / "log" / "recorder.json").read_text())

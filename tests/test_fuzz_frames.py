@@ -1,8 +1,10 @@
 """Hypothesis-generated frame streams through the controller's real receive path.
 
 Raw frames (random identifiers, lengths, payloads, counters, CRCs; CRC-valid random payloads;
-replays; bursts; silence) go through `CanLink` (filter, decode, E2E) into `ControllerApp`,
-one list of frames per 1 ms cycle, exactly as `firmware_py.runtime.cli` drains them. The properties:
+replays; bursts; silence) go through the python-can path's transport and the link's receiver
+(filter, decode, E2E, pairing) into the loop's one cycle (`runtime.loop.Cycle`: take, the
+app, the command), one list of frames per 1 ms cycle, exactly as the deadline scheduler
+drains them. The properties:
 
 * nothing raises; every command is finite and within +-spool_limit_m; outside control
   (INIT, SAFE) it moves by at most ramp_rate * dt per cycle;
@@ -24,15 +26,16 @@ from hypothesis import strategies as st
 from firmware_py.app import ControllerApp, CycleOutput
 from firmware_py.core.safety import SafetyParams
 from firmware_py.core.signals import Measurements, Mode, SensorReading
-from firmware_py.link.canlink import CanLink
+from firmware_py.link.canlink import PythonCanTransport
 from firmware_py.link.codec import (
-    ECU_RX_NAMES,
     SENSORS_A,
     SENSORS_B,
     FrameCodec,
     load_database,
 )
 from firmware_py.link.e2e import e2e_p1_crc
+from firmware_py.link.node import EcuLink
+from firmware_py.runtime.loop import Cycle, CycleRecord
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 CODEC = FrameCodec(load_database())
@@ -64,8 +67,9 @@ class Rig:
     """Controller side of a bus; `plant_frames` makes the valid frames of the next step."""
 
     bus: ListBus
-    link: CanLink
+    link: EcuLink
     app: ControllerApp
+    loop_cycle: Cycle
     step: int = 0
     counter: int = 0
     last: CycleOutput | None = None
@@ -74,8 +78,9 @@ class Rig:
     @classmethod
     def new(cls) -> Rig:
         bus = ListBus()
-        link = CanLink(bus, CODEC, ECU_RX_NAMES)
-        return cls(bus, link, ControllerApp(safety=P, period_s=CONTROL_PERIOD_S))
+        link = EcuLink(PythonCanTransport(bus, frozenset()))
+        app = ControllerApp(safety=P, period_s=CONTROL_PERIOD_S)
+        return cls(bus, link, app, Cycle(app, link, CycleRecord(1 << 14)))
 
     def plant_frames(self) -> list[tuple[int, bytes]]:
         """This step's A and B, a plausible reading with a perfect spool (x_v = command)."""
@@ -93,10 +98,9 @@ class Rig:
         for frame_id, data in frames:
             self.bus.queue.append(can.Message(arbitration_id=frame_id, data=data,
                                               is_extended_id=False, timestamp=1.0))
-        for _, frame in self.link.drain():
-            self.app.on_frame(frame)
+        self.link.drain()
         before = self.last
-        out = self.app.cycle()
+        out = self.loop_cycle.run(0, 0, 0)
         check_output(out, before)
         self.last = out
         return out
@@ -240,8 +244,7 @@ def test_readings_with_nan_inf_and_wild_values_never_leave_the_limits(
         names = ("sprung_accel_mps2", "roll_rad", "spool_position_m", "pressure_drop_pa",
                  "stroke_m")
         m = dataclasses.replace(base, **{names[field]: value})
-        app.on_reading(SensorReading(m, (i if step > 65535 else step) % 65536))
-        out = app.cycle()
+        out = app.cycle(SensorReading(m, (i if step > 65535 else step) % 65536))
         check_output(out, before)
         before = out
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import can
 import pytest
-from hil_util import Monitor, Sleep, Start, Wait, hil_skip_reason, run_hil
+from hil_util import Monitor, Sleep, Start, Wait, WaitLine, hil_skip_reason, run_hil
 
 pytestmark = [pytest.mark.slow, pytest.mark.hil]
 if os.environ.get("SEAT_SOAK") != "1":
@@ -31,7 +31,7 @@ def test_soak(tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
         # the logger listens before any frame, one FIFO level below the loops
         Start("log", "logger", ["--summary-s", "60", "--priority", "50"]), Sleep(2.5),
-        Start("ctl", "controller", RT), Sleep(2.0),
+        Start("ctl", "controller", RT), WaitLine("ctl", "seat-controller: bus"),
         Start("plant", "plant", [*RT, "--duration", str(SOAK_S), "--road", "iso"]),
         Monitor(SOAK_S + 2.0, every_s=10.0),
         # the real-time plant skips the periods it overran (it does not catch up), so on a

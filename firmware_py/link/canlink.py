@@ -1,8 +1,8 @@
-"""The CAN link: THE ONLY MODULE OF THE PROJECT THAT IMPORTS `can` (python-can).
+"""The python-can adapter: THE ONLY MODULE OF THE PROJECT THAT IMPORTS `can` (python-can).
 
-`open_bus(spec)` opens a python-can bus from a short spec; `CanLink` wraps it with the frame
-codec of `firmware_py.link.codec`, E2E receivers per received message, id filtering and counters.
-Everything above this module sees checked, decoded frames.
+`open_bus(spec)` opens a python-can bus from a short spec; `PythonCanTransport` hands its
+frames to firmware_py.link.node's links (the generic path: every interface python-can has, and
+`--link python-can` for comparison with the lean transports of firmware_py.link.transport).
 
 Specs:
     ``socketcan:vcan0``                  SocketCAN (Linux, needs AF_CAN in the kernel)
@@ -11,53 +11,35 @@ Specs:
     ``udp_multicast``                    ... on python-can's IPv4 default group 239.74.163.2
     ``virtual:<name>``                   python-can's in-process virtual bus
     ``<interface>:<channel>``            any other python-can interface (``pcan:PCAN_USBBUS1``)
-    ``auto`` or ``""``                   python-can's own configuration: can.rc, then the
+    ``auto``                             python-can's own configuration: can.rc, then the
                                          CAN_INTERFACE / CAN_CHANNEL / CAN_BITRATE / CAN_CONFIG
                                          environment variables, then ~/can.conf, /etc/can.conf,
                                          ~/.can, ~/.canrc (see `can.util.load_config`)
 
 An explicit spec opens exactly that bus (`ignore_config=True`): a stray ~/can.conf cannot
-change it. Classic CAN only (FD off).
-
-Clock: every timestamp `CanLink` returns is in `time.monotonic()` seconds. python-can's
-socketcan, udp_multicast and virtual buses stamp frames on reception with the wall clock
-(epoch seconds); the link maps them onto the monotonic clock with the wall-to-monotonic offset
-sampled at each `drain`/`recv` call (a wall-clock step moves at most the frames of that call).
-A frame without a bus timestamp gets `time.monotonic()` when it is read.
+change it. Classic CAN only (FD off). An empty spec is refused (ConfigError): "auto" is said.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import errno
 import ipaddress
 import socket
 import time
-from collections.abc import Iterable, Mapping
-from types import TracebackType
 from typing import Any
 
 import can
 
 from firmware_py.core.errors import CanLinkError, ConfigError
-from firmware_py.core.signals import Measurements
-
-from .codec import (
-    CTRL_STATUS,
-    HIL_SYNC,
-    SENSORS_A,
-    SENSORS_B,
-    SPOOL_CMD,
-    DecodedFrame,
-    FrameCodec,
-    RejectedFrame,
-    RejectReason,
-    command_signals,
-    sensor_signals,
-    status_signals,
-    sync_signals,
+from firmware_py.link.transport import (
+    FLAG_ERROR,
+    FLAG_EXTENDED,
+    FLAG_FD,
+    FLAG_REMOTE,
+    TX_ERROR,
+    TX_OK,
+    TX_QUEUE_FULL,
 )
-from .e2e import E2EReceiver, E2EStatus
 
 #: python-can's IPv4 default group for udp_multicast (its default is an IPv6 group, which the
 #: loopback route of a private network namespace does not cover).
@@ -87,7 +69,10 @@ def _bus_kwargs(spec: str, receive_own_messages: bool,
                 kwargs: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """Split a spec into python-can `Bus` arguments; returns (description, kwargs)."""
     spec = spec.strip()
-    if spec in ("", "auto"):
+    if not spec:
+        raise ConfigError("bus: must be a bus spec (socketcan:can0, udp_multicast:239.74.163.2, "
+                          "virtual:name, auto), got an empty string")
+    if spec == "auto":
         out = dict(kwargs)
         if receive_own_messages:
             out["receive_own_messages"] = True
@@ -226,253 +211,72 @@ def _filters_in_kernel(bus: can.BusABC) -> bool:
     """True when the bus applies filters below python-can (it overrides the filter hook).
 
     On a bus that filters in software, python-can's `recv(timeout=0)` returns None as soon as
-    it meets one frame its filters reject, even with more frames queued behind it; `drain`
-    would then stop early. On those buses CanLink filters by itself instead.
+    it meets one frame its filters reject, even with more frames queued behind it; a drain
+    would then stop early. On those buses the receiver filters by itself instead.
     """
     return type(bus)._apply_filters is not can.BusABC._apply_filters
 
 
-class CanLink:
-    """A bus plus the codec: counters, E2E checks, id filtering, typed send helpers.
+class PythonCanTransport:
+    """A python-can bus as a transport of firmware_py.link.node: the generic path, for every
+    interface python-can has (pcan, kvaser, virtual, ...) and for comparison with the lean
+    transports (`--link python-can`). Frames reach the same receiver as the lean path's.
 
-    The link owns `bus` and shuts it down in `close()`.
-
-    Args:
-        bus: an open python-can bus (`open_bus`).
-        codec: the frame codec of the seat DBC.
-        rx_names: the messages this node receives (e.g. `frames.ECU_RX_NAMES`); frames of
-            every other identifier, including this node's own (a multicast bus receives its
-            own), are dropped and counted as `rx_filtered`.
-        max_delta_counter, valid_after, invalid_after: of each message's `E2EReceiver`.
-
-    Raises:
-        ConfigError: a name in `rx_names` is not in the database.
+    The transport owns `bus` and shuts it down in `close()`. Timestamps: python-can's
+    reception stamps (wall clock) mapped onto CLOCK_MONOTONIC with the offset sampled per call;
+    a frame without one gets the time of the read.
     """
 
-    def __init__(self, bus: can.BusABC, codec: FrameCodec, rx_names: Iterable[str], *,
-                 max_delta_counter: int = 2, valid_after: int = 2, invalid_after: int = 5):
-        self._bus = bus
-        self.codec = codec
-        names = frozenset(rx_names)
-        unknown = sorted(n for n in names if codec.name_of(_safe_id(codec, n)) != n)
-        if unknown:
-            raise ConfigError(f"rx_names: must be messages of the CAN database, got {unknown}")
-        self.rx_names = names
-        self._rx_ids = {codec.frame_id(n): n for n in names}
-        self._receivers = {n: E2EReceiver(max_delta_counter, valid_after, invalid_after)
-                           for n in names}
-        self._seen: dict[str, bool] = dict.fromkeys(names, False)
-        self._tx_counter: dict[str, int] = {}
-        self._closed = False
+    kind = "python-can"
+
+    def __init__(self, bus: can.BusABC, rx_ids: frozenset[int] | set[int]) -> None:
+        self.bus = bus
+        self.description = f"python-can {type(bus).__name__} {bus.channel_info}"
         self.last_tx_error: str | None = None
         self.last_rx_error: str | None = None
-        self._counts: dict[str, int] = {"rx_ok": 0, "rx_filtered": 0, "rx_error": 0,
-                                        "tx_ok": 0, "tx_error": 0}
-        for reason in RejectReason:
-            self._counts[f"rx_rejected_{reason.value}"] = 0
-        for status in E2EStatus:
-            self._counts[f"rx_e2e_{status.value}"] = 0
-        self.kernel_filters = _filters_in_kernel(bus)
-        if self.kernel_filters:
+        if rx_ids and _filters_in_kernel(bus):
             bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False}
-                             for i in sorted(self._rx_ids)])
+                             for i in sorted(rx_ids)])
 
-    @classmethod
-    def open(cls, spec: str, codec: FrameCodec, rx_names: Iterable[str],
-             **kwargs: Any) -> CanLink:
-        """`open_bus(spec)` and wrap it. `kwargs` go to the receivers (see the class)."""
-        return cls(open_bus(spec), codec, rx_names, **kwargs)
-
-    # --- state ---------------------------------------------------------------------------------
-    @property
-    def bus(self) -> can.BusABC:
-        return self._bus
-
-    @property
-    def counters(self) -> dict[str, int]:
-        """A copy of the counters: rx_ok, rx_filtered, rx_error, rx_rejected_<reason>,
-        rx_e2e_<status>, tx_ok, tx_error (every key always present)."""
-        return dict(self._counts)
-
-    def receiver(self, name: str) -> E2EReceiver:
-        """The E2E receiver of received message `name`."""
-        return self._receivers[name]
-
-    def is_valid(self, name: str) -> bool:
-        """The VALID/INVALID window of received message `name` (see `E2EReceiver`)."""
-        return self._receivers[name].is_valid
-
-    def check_missing(self, names: Iterable[str] | None = None) -> frozenset[str]:
-        """Call once per expected period: every message of `names` (default: all received
-        messages) that brought no frame since the previous call is reported to its E2E
-        receiver as NO_NEW_DATA. Returns the names reported."""
-        missing = []
-        for name in self.rx_names if names is None else names:
-            if self._seen[name]:
-                self._seen[name] = False
-            else:
-                missing.append(name)
-                self._count_e2e(self._receivers[name].no_new_data())
-        return frozenset(missing)
-
-    # --- send ----------------------------------------------------------------------------------
-    def send(self, frame_id: int, data: bytes) -> bool:
-        """Send one classic data frame with an 11-bit identifier. A bus error is counted
-        (`tx_error`, `last_tx_error`) and returns False; it does not raise."""
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
-                          is_fd=False)
-        try:
-            self._bus.send(msg, timeout=0)
-        except (can.CanError, OSError) as err:
-            self._counts["tx_error"] += 1
-            self.last_tx_error = f"{type(err).__name__}: {err}"
-            return False
-        self._counts["tx_ok"] += 1
-        return True
-
-    def send_message(self, name: str, signals: Mapping[str, float], *,
-                     clamp: bool = False) -> bool:
-        """Encode `name` with this link's alive counter for it (0..14, advanced on every
-        attempt, so a frame lost to a bus error shows as a gap) and send it.
-
-        Raises:
-            FrameEncodeError: the signals do not encode (a caller bug, not a bus condition).
-        """
-        counter = self._tx_counter.get(name, 0)
-        if clamp:
-            frame_id, data = self.codec.encode_clamped(name, signals, counter)
-        else:
-            frame_id, data = self.codec.encode(name, signals, counter)
-        self._tx_counter[name] = 0 if counter >= 14 else counter + 1
-        return self.send(frame_id, data)
-
-    def send_sensors(self, meas: Measurements, step: int) -> bool:
-        """SEAT_SENSORS_A then SEAT_SENSORS_B for plant step `step` (clamped to range)."""
-        sig_a, sig_b = sensor_signals(meas, step)
-        ok_a = self.send_message(SENSORS_A, sig_a, clamp=True)
-        ok_b = self.send_message(SENSORS_B, sig_b, clamp=True)
-        return ok_a and ok_b
-
-    def send_command(self, spool_command_m: float, mode: int, echo_step: int) -> bool:
-        """SEAT_SPOOL_CMD; out of range raises `FrameEncodeError` (never clamped)."""
-        return self.send_message(SPOOL_CMD, command_signals(spool_command_m, mode, echo_step))
-
-    def send_status(self, mode: int, fault_code: int, boundary_layer: float,
-                    sliding_surface: float, overrun_count: int) -> bool:
-        """SEAT_CTRL_STATUS (see `frames.status_signals`)."""
-        return self.send_message(CTRL_STATUS, status_signals(
-            mode, fault_code, boundary_layer, sliding_surface, overrun_count))
-
-    def send_sync(self, run_id: int, is_lockstep: bool, is_running: bool, scenario_code: int,
-                  step_period_s: float) -> bool:
-        """SEAT_HIL_SYNC (see `frames.sync_signals`)."""
-        return self.send_message(HIL_SYNC, sync_signals(
-            run_id, is_lockstep, is_running, scenario_code, step_period_s))
-
-    # --- receive -------------------------------------------------------------------------------
-    def drain(self, max_frames: int = 256) -> list[tuple[float, DecodedFrame]]:
-        """Everything that has arrived, without blocking (`recv(timeout=0)`), at most
-        `max_frames` bus reads. Returns (monotonic timestamp, frame) of the frames that passed
-        every check (their `e2e` is OK or OK_SOME_LOST), in arrival order."""
-        out: list[tuple[float, DecodedFrame]] = []
-        offset = time.time() - time.monotonic()
-        for _ in range(max_frames):
-            try:
-                msg = self._bus.recv(timeout=0)
-            except (can.CanError, OSError) as err:
-                self._rx_error(err)
-                continue
-            if msg is None:
-                break
-            item = self._accept(msg, offset)
-            if item is not None:
-                out.append(item)
-        return out
-
-    def recv(self, timeout_s: float) -> tuple[float, DecodedFrame] | None:
-        """Wait up to `timeout_s` for the next frame that passes every check (lockstep
-        waiting); frames filtered or refused on the way are counted and skipped. None on
-        timeout."""
-        deadline = time.monotonic() + max(timeout_s, 0.0)
-        offset = time.time() - time.monotonic()
-        while True:
-            remaining = max(deadline - time.monotonic(), 0.0)
-            try:
-                msg = self._bus.recv(timeout=remaining)
-            except (can.CanError, OSError) as err:
-                self._rx_error(err)
-                msg = None
-            if msg is not None:
-                item = self._accept(msg, offset)
-                if item is not None:
-                    return item
-            if time.monotonic() >= deadline:
-                return None
-
-    def _rx_error(self, err: BaseException) -> None:
-        self._counts["rx_error"] += 1
-        self.last_rx_error = f"{type(err).__name__}: {err}"
-
-    def _accept(self, msg: can.Message, offset: float) -> tuple[float, DecodedFrame] | None:
-        if msg.is_error_frame:
-            self._reject(RejectReason.NOT_A_DATA_FRAME)
-            return None
-        name = None if msg.is_extended_id else self._rx_ids.get(msg.arbitration_id)
-        if name is None:
-            self._counts["rx_filtered"] += 1
-            return None
-        self._seen[name] = True
-        receiver = self._receivers[name]
-        if msg.is_remote_frame or msg.is_fd:
-            self._reject(RejectReason.NOT_A_DATA_FRAME)
-            self._count_e2e(receiver.check(0, crc_ok=False))
-            return None
-        result = self.codec.decode(msg.arbitration_id, bytes(msg.data))
-        if isinstance(result, RejectedFrame):
-            self._reject(result.reason)
-            # out of range: authentic frame (CRC good), keep the sequence; else: not trusted
-            crc_ok = result.reason is RejectReason.OUT_OF_RANGE
-            self._count_e2e(receiver.check(result.counter or 0, crc_ok=crc_ok))
-            return None
-        status = receiver.check(result.counter, crc_ok=True)
-        self._count_e2e(status)
-        if not status.is_data_usable:
-            return None
-        self._counts["rx_ok"] += 1
-        stamp = msg.timestamp - offset if msg.timestamp else time.monotonic()
-        return stamp, dataclasses.replace(result, e2e=status)
-
-    def _reject(self, reason: RejectReason) -> None:
-        self._counts[f"rx_rejected_{reason.value}"] += 1
-
-    def _count_e2e(self, status: E2EStatus) -> None:
-        self._counts[f"rx_e2e_{status.value}"] += 1
-
-    # --- lifetime -------------------------------------------------------------------------------
     def fileno(self) -> int:
-        """The bus's file descriptor (for select/poll), or -1 when the bus has none
-        (python-can's convention; the virtual bus has none)."""
         try:
-            return int(self._bus.fileno())
+            return int(self.bus.fileno())
         except (NotImplementedError, AttributeError, OSError):
             return -1
 
+    def _frame(self, msg: can.Message | None) -> tuple[int, int, bytes, int] | None:
+        if msg is None:
+            return None
+        flags = ((FLAG_EXTENDED if msg.is_extended_id else 0)
+                 | (FLAG_REMOTE if msg.is_remote_frame else 0)
+                 | (FLAG_ERROR if msg.is_error_frame else 0) | (FLAG_FD if msg.is_fd else 0))
+        t_ns = (int((msg.timestamp - time.time()) * 1e9) + time.monotonic_ns()
+                if msg.timestamp else time.monotonic_ns())
+        return msg.arbitration_id, flags, bytes(msg.data), t_ns
+
+    def poll(self, timeout_s: float) -> tuple[int, int, bytes, int] | None:
+        """The next frame within `timeout_s` (0: only what is queued)."""
+        try:
+            return self._frame(self.bus.recv(timeout=max(timeout_s, 0.0)))
+        except can.CanError as err:
+            self.last_rx_error = f"{type(err).__name__}: {err}"
+            raise OSError(str(err)) from err
+
+    def read(self) -> tuple[int, int, bytes, int] | None:
+        return self.poll(0.0)
+
+    def send(self, can_id: int, data: bytes) -> int:
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False,
+                                      is_fd=False), timeout=0)
+            return TX_OK
+        except (can.CanError, OSError) as err:
+            self.last_tx_error = f"{type(err).__name__}: {err}"
+            os_err = _find_os_error(err)
+            full = os_err is not None and os_err.errno in (errno.ENOBUFS, errno.EAGAIN)
+            return TX_QUEUE_FULL if full else TX_ERROR
+
     def close(self) -> None:
-        """Shut the bus down; safe to call twice."""
-        if not self._closed:
-            self._closed = True
-            self._bus.shutdown()
-
-    def __enter__(self) -> CanLink:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.close()
+        self.bus.shutdown()
 
 
-def _safe_id(codec: FrameCodec, name: str) -> int:
-    try:
-        return codec.frame_id(name)
-    except Exception:  # noqa: BLE001 - unknown name: reported by the caller
-        return -1

@@ -32,7 +32,7 @@ import cantools.database
 from firmware_py.core.errors import ConfigError, FrameEncodeError
 from firmware_py.core.signals import Command, Measurements, SensorReading
 
-from .e2e import COUNTER_MAX, E2EStatus, e2e_p1_crc
+from .e2e import COUNTER_MAX, E2E_SIGNALS, E2EStatus, e2e_p1_crc
 
 # Message names: the contract the processes code against.
 SPOOL_CMD = "SEAT_SPOOL_CMD"
@@ -47,7 +47,6 @@ PLANT_RX_NAMES = frozenset({SPOOL_CMD, CTRL_STATUS})
 
 CRC_SIGNAL = "CRC"
 COUNTER_SIGNAL = "Counter"
-_E2E_SIGNALS = frozenset({CRC_SIGNAL, COUNTER_SIGNAL})
 
 #: Modulus of PlantStep / EchoStep (16-bit, wrapping).
 STEP_MODULUS = 1 << 16
@@ -239,7 +238,7 @@ class FrameCodec:
                 for s in message.signals
             }
             self._app_signals[message.name] = frozenset(
-                s.name for s in message.signals if s.name not in _E2E_SIGNALS)
+                s.name for s in message.signals if s.name not in E2E_SIGNALS)
             if _Layout.supports(message):
                 self._layouts[message.name] = _Layout(message)
 
@@ -381,7 +380,7 @@ class FrameCodec:
         ranges = self._ranges[name]
         signals: dict[str, float] = {}
         for sig, value in decoded.items():
-            if sig in _E2E_SIGNALS:
+            if sig in E2E_SIGNALS:
                 continue
             if not ranges[sig].contains(value):
                 rng = ranges[sig]
@@ -499,14 +498,22 @@ def status_signals(mode: int, fault_code: int, boundary_layer: float, sliding_su
     if not (isinstance(overrun_count, int) and overrun_count >= 0):
         raise FrameEncodeError(f"{CTRL_STATUS}.OverrunCount: must be an integer >= 0, "
                                f"got {overrun_count!r}")
-    return {
-        "Mode": int(mode),
-        "FaultCode": int(fault_code),
-        "OverrunCount": min(overrun_count, OVERRUN_COUNT_MAX),
-        "BoundaryLayerLog10": _log10_field(boundary_layer, 0.0, 2.19),
-        "SlidingSurfaceLog10": _log10_field(abs(sliding_surface), _STATUS_S_LOG_LSB, 2.188),
-        "SlidingSurfaceNegative": 1 if sliding_surface < 0.0 else 0,
-    }
+    return status_values(mode, fault_code, boundary_layer, sliding_surface, overrun_count)
+
+
+def status_values(mode: int, fault_code: int, boundary_layer: float, sliding_surface: float,
+                  overrun_count: int) -> dict[str, Any]:
+    """SEAT_CTRL_STATUS's signals without the checks (the loop's status every 10 ms): phi
+    [m/s] as log10 (1e-6..155), s as sign + log10|s| (|s| < 1e-6 is sent as 0, above 154
+    saturates), the overrun count saturating at 65535. A non-finite phi or s is sent as 0 (the
+    status is a diagnostic: it never stops the loop)."""
+    phi = boundary_layer if boundary_layer == boundary_layer else 0.0
+    s = sliding_surface if sliding_surface == sliding_surface else 0.0
+    return {"Mode": int(mode), "FaultCode": int(fault_code),
+            "OverrunCount": min(int(overrun_count), OVERRUN_COUNT_MAX),
+            "BoundaryLayerLog10": _log10_field(abs(phi), 0.0, 2.19),
+            "SlidingSurfaceLog10": _log10_field(abs(s), _STATUS_S_LOG_LSB, 2.188),
+            "SlidingSurfaceNegative": 1 if s < 0.0 else 0}
 
 
 def sync_signals(run_id: int, is_lockstep: bool, is_running: bool, scenario_code: int,

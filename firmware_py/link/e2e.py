@@ -7,17 +7,15 @@ Pure: no clock, no I/O. The layout every frame of `dbc/seat.dbc` follows:
 * low nibble of byte 1: alive counter 0..14, +1 per frame, 14 wraps to 0 (15 is never sent).
 * data id = the 11-bit frame identifier (so a frame copied onto another identifier fails the CRC).
 
-`E2EReceiver` is profile 1's receiver state machine plus a window that turns the per-frame
-outcomes into a VALID / INVALID decision for the signal's consumer (openpilot's CAN parser does
-the same: a bad checksum or counter is not applied; the bus goes invalid after 5 consecutive
-bad or missing updates).
+`E2EReceiver` is profile 1's receiver check: the outcome (OK, OK_SOME_LOST, REPEATED,
+WRONG_SEQUENCE, WRONG_CRC, NO_NEW_DATA) of each frame, and which frames' data may be applied.
 """
 
 from __future__ import annotations
 
 import enum
 
-from firmware_py.core.errors import require
+from firmware_py.core.errors import require, require_int
 
 CRC8_SAE_J1850_POLY = 0x1D
 CRC8_SAE_J1850_INIT = 0xFF
@@ -39,7 +37,11 @@ def _build_table(poly: int) -> tuple[int, ...]:
     return tuple(table)
 
 
-_CRC8_TABLE = _build_table(CRC8_SAE_J1850_POLY)
+#: The CRC-8 SAE J1850 lookup table (shared with the compiled codec).
+CRC8_TABLE = _build_table(CRC8_SAE_J1850_POLY)
+
+#: The E2E header's signals in every frame (CRC in byte 0, Counter in the low nibble of byte 1).
+E2E_SIGNALS = frozenset({"CRC", "Counter"})
 
 
 def crc8_sae_j1850(data: bytes, crc: int = CRC8_SAE_J1850_INIT) -> int:
@@ -52,7 +54,7 @@ def crc8_sae_j1850(data: bytes, crc: int = CRC8_SAE_J1850_INIT) -> int:
         ConfigError: `crc` is not in 0..255.
     """
     require(0 <= crc <= 0xFF, "crc", "in 0..255", crc)
-    table = _CRC8_TABLE
+    table = CRC8_TABLE
     for byte in data:
         crc = table[crc ^ byte]
     return crc ^ CRC8_SAE_J1850_XOROUT
@@ -97,123 +99,105 @@ class E2EStatus(enum.Enum):
 
 
 class E2EReceiver:
-    """Profile 1 receiver state for one message, plus a VALID/INVALID window.
+    """Profile 1's receiver for one message: the outcome of each frame's counter and CRC.
 
-    Counter logic (AUTOSAR E2E_P01Check, R4.x):
+    Counter logic (AUTOSAR E2E_P01Check, with the differences below):
       * delta = (counter - last accepted counter) mod 15;
       * delta 0: REPEATED; delta 1: OK; 2..allowed: OK_SOME_LOST; beyond: WRONG_SEQUENCE;
-      * the allowed delta starts at `max_delta_counter` after each accepted frame and widens by
-        one with every NO_NEW_DATA, REPEATED or WRONG_CRC outcome, up to 14: frames that the
-        caller already reported missing through `no_new_data()` do not count as a wrong
-        sequence.
+      * the allowed delta is `max_delta_counter` after each accepted frame and widens by one for
+        every control period that brought no accepted frame of this message (`end_period`),
+        so frames lost on the bus are not taken for a wrong sequence: after k silent periods a
+        jump of up to max_delta_counter + k is accepted. Once it reaches 15 the counter has
+        wrapped and can no longer tell lost from repeated: the next frame is accepted whatever
+        its counter (the plant's step, checked by the application, is then the freshness test).
 
-    Two documented differences from the AUTOSAR text:
-      * AUTOSAR increments MaxDeltaCounter at the start of every call, so the frame right after
-        an accepted one may jump by max_delta + 1. Here the widening happens after a call that
-        accepted nothing, so `max_delta_counter` is exactly the largest jump accepted between
-        back-to-back frames.
-      * After WRONG_SEQUENCE the received counter becomes the new reference (resynchronise, as
-        profile 1's SyncCounter does from R4.2). AUTOSAR R4.0 kept the old reference, which at
-        a constant send rate only recovers once the counter wraps, 15 frames later. The window
-        below is what makes the consumer wait for consecutive good frames after a resync.
+    Differences from the AUTOSAR text, each on purpose:
+      * The window widens per silent period, not per call: a received frame that is refused
+        (a bad CRC, a repeated counter, a remote, FD or wrong-length frame, which never reach
+        `check` at all) does not widen it. So junk on a sensor's identifier cannot open the
+        counter window faster than time does.
+      * After WRONG_SEQUENCE the reference stays where it was, and the frame's counter is kept
+        as a candidate: the next frame resynchronises the receiver only if it continues the
+        candidate (counter + 1), i.e. two consecutive frames of a new sequence (AUTOSAR R4.2
+        resynchronises on the first, which lets one injected or replayed frame with a valid
+        CRC and a wrong counter throw the genuine stream out of step). This is also how a
+        stream whose periods the receiver did not see (lockstep: no cycle runs without a
+        reading) gets back in step: one frame refused, then accepted.
 
-    Window (`is_valid`): starts INVALID; becomes VALID after `valid_after` consecutive
-    usable outcomes (OK, OK_SOME_LOST); becomes INVALID after `invalid_after` consecutive
-    unusable ones (REPEATED, WRONG_SEQUENCE, WRONG_CRC, NO_NEW_DATA). A usable outcome resets
-    the bad streak and an unusable one resets the good streak. Defaults: `valid_after = 2`
-    (one good frame is not yet a stream), `invalid_after = 5` (openpilot's CAN parser).
+    The VALID/INVALID decision (profile 1's state machine over these outcomes) is not made
+    here: the safety monitor's count of stale cycles is the one freshness verdict
+    (firmware_py.core.safety, docs/SAFETY.md).
 
     Args:
         max_delta_counter: largest counter jump accepted between back-to-back frames, 1..14;
             2 accepts one lost frame.
-        valid_after: consecutive usable outcomes that make the stream VALID, >= 1.
-        invalid_after: consecutive unusable outcomes that make it INVALID, >= 1.
 
     Raises:
         ConfigError: a parameter is out of its range.
     """
 
-    def __init__(self, max_delta_counter: int = 2, valid_after: int = 2, invalid_after: int = 5):
-        require(1 <= max_delta_counter <= COUNTER_MAX, "max_delta_counter", "in 1..14",
-                max_delta_counter)
-        require(valid_after >= 1, "valid_after", ">= 1", valid_after)
-        require(invalid_after >= 1, "invalid_after", ">= 1", invalid_after)
+    def __init__(self, max_delta_counter: int = 2) -> None:
+        require_int("max_delta_counter", max_delta_counter, 1, COUNTER_MAX)
         self.max_delta_counter = max_delta_counter
-        self.valid_after = valid_after
-        self.invalid_after = invalid_after
         self.reset()
 
     def reset(self) -> None:
-        """Back to the state after construction: wait for the first frame, INVALID."""
+        """Back to the state after construction: the next frame is the first."""
         self._waiting_for_first = True
         self._last_counter = 0
         self._allowed_delta = self.max_delta_counter
-        self._good_streak = 0
-        self._bad_streak = 0
-        self._is_valid = False
+        self._accepted_this_period = False
+        self._candidate: int | None = None
         self.last_status: E2EStatus | None = None
         self.lost_frames = 0  # frames skipped by the last OK_SOME_LOST (delta - 1)
-        self.no_new_or_repeated = 0  # consecutive NO_NEW_DATA/REPEATED calls, saturating at 14
 
     @property
-    def is_valid(self) -> bool:
-        """The window's decision: True = VALID (apply the data), False = INVALID."""
-        return self._is_valid
+    def allowed_delta(self) -> int:
+        """The largest counter jump the next frame may make (15: any)."""
+        return self._allowed_delta
 
     def check(self, counter: int, crc_ok: bool) -> E2EStatus:
-        """Check one received frame's `counter` (0..14) given whether its CRC matched."""
+        """The outcome of one received frame's `counter` (0..14) given whether its CRC matched;
+        OK and OK_SOME_LOST accept it (the caller may apply its data)."""
         if not crc_ok or not 0 <= counter <= COUNTER_MAX:
-            return self._record(E2EStatus.WRONG_CRC)
+            self.last_status = E2EStatus.WRONG_CRC
+            return E2EStatus.WRONG_CRC
         if self._waiting_for_first:
             self._waiting_for_first = False
-            return self._accept(counter, E2EStatus.OK)
+            return self._accept(counter, E2EStatus.OK, 0)
         delta = (counter - self._last_counter) % COUNTER_MODULUS
+        if self._allowed_delta >= COUNTER_MODULUS:  # the counter has wrapped in the silence
+            return self._accept(counter, E2EStatus.OK_SOME_LOST, 0)
         if delta == 0:
-            self.no_new_or_repeated = min(self.no_new_or_repeated + 1, COUNTER_MAX)
-            return self._record(E2EStatus.REPEATED)
+            self.last_status = E2EStatus.REPEATED
+            return E2EStatus.REPEATED
         if delta == 1:
-            return self._accept(counter, E2EStatus.OK)
+            return self._accept(counter, E2EStatus.OK, 0)
         if delta <= self._allowed_delta:
-            self.lost_frames = delta - 1
-            return self._accept(counter, E2EStatus.OK_SOME_LOST)
-        # Resynchronise on the received counter (see the class docstring).
-        self._last_counter = counter
-        self._allowed_delta = self.max_delta_counter
-        self.no_new_or_repeated = 0
-        self._streak(usable=False)
+            return self._accept(counter, E2EStatus.OK_SOME_LOST, delta - 1)
+        candidate = self._candidate
+        if candidate is not None and (counter - candidate) % COUNTER_MODULUS == 1:
+            return self._accept(counter, E2EStatus.OK_SOME_LOST, delta - 1)  # resynchronised
+        self._candidate = counter
         self.last_status = E2EStatus.WRONG_SEQUENCE
         return E2EStatus.WRONG_SEQUENCE
 
-    def no_new_data(self) -> E2EStatus:
-        """Report that no frame arrived in the period the caller checks."""
-        self.no_new_or_repeated = min(self.no_new_or_repeated + 1, COUNTER_MAX)
-        return self._record(E2EStatus.NO_NEW_DATA)
+    def end_period(self) -> E2EStatus | None:
+        """Call once per control period: NO_NEW_DATA (and the window widened by one) when the
+        period accepted no frame of this message, else None."""
+        if self._accepted_this_period:
+            self._accepted_this_period = False
+            return None
+        if not self._waiting_for_first:
+            self._allowed_delta = min(self._allowed_delta + 1, COUNTER_MODULUS)
+        self.last_status = E2EStatus.NO_NEW_DATA
+        return E2EStatus.NO_NEW_DATA
 
-    def _accept(self, counter: int, status: E2EStatus) -> E2EStatus:
+    def _accept(self, counter: int, status: E2EStatus, lost: int) -> E2EStatus:
         self._last_counter = counter
         self._allowed_delta = self.max_delta_counter
-        self.no_new_or_repeated = 0
-        if status is E2EStatus.OK:
-            self.lost_frames = 0
-        self._streak(usable=True)
+        self._accepted_this_period = True
+        self._candidate = None
+        self.lost_frames = lost
         self.last_status = status
         return status
-
-    def _record(self, status: E2EStatus) -> E2EStatus:
-        """An outcome that accepts nothing: widen the allowed delta, count a bad update."""
-        self._allowed_delta = min(self._allowed_delta + 1, COUNTER_MAX)
-        self._streak(usable=False)
-        self.last_status = status
-        return status
-
-    def _streak(self, usable: bool) -> None:
-        if usable:
-            self._good_streak = min(self._good_streak + 1, self.valid_after)
-            self._bad_streak = 0
-            if self._good_streak >= self.valid_after:
-                self._is_valid = True
-        else:
-            self._bad_streak = min(self._bad_streak + 1, self.invalid_after)
-            self._good_streak = 0
-            if self._bad_streak >= self.invalid_after:
-                self._is_valid = False

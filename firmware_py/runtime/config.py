@@ -20,7 +20,7 @@ from firmware_py.core.controllers import (
     SeatForceModel,
     SineReference,
 )
-from firmware_py.core.errors import ConfigError, require
+from firmware_py.core.errors import ConfigError, require, require_bool, require_finite_positive
 from firmware_py.core.estimator import EstimatorParams
 from firmware_py.core.force_loop import ForceLoopParams, ValveModel
 from firmware_py.core.safety import SafetyParams
@@ -32,6 +32,7 @@ class LoopConfig:
     """How the 1 kHz loop runs (firmware_py.runtime.cli)."""
 
     mode: str = "realtime"  # "realtime" (own deadlines) or "lockstep" (plant is time master)
+    link: str = "lean"  # "lean" (raw sockets, compiled codec) or "python-can" (comparison)
     wake: str = "frame"  # realtime: "frame" (wake on the sensor frame, deadline as timeout)
     # or "deadline" (sleep to each deadline, then drain what has arrived)
     priority: int | None = None  # SCHED_FIFO priority (None: leave the scheduler alone)
@@ -46,6 +47,10 @@ class LoopConfig:
         require(self.mode in ("realtime", "lockstep"), "mode", "'realtime' or 'lockstep'",
                 self.mode)
         require(self.wake in ("frame", "deadline"), "wake", "'frame' or 'deadline'", self.wake)
+        require(self.link in ("lean", "python-can"), "link", "'lean' or 'python-can'",
+                self.link)
+        require_bool("lock_memory", self.lock_memory)
+        require_bool("watchdog", self.watchdog)
         if self.priority is not None:
             require(isinstance(self.priority, int) and 1 <= self.priority <= 99, "priority",
                     "an integer in 1..99", self.priority)
@@ -56,8 +61,7 @@ class LoopConfig:
                 "an integer in 0..999", self.spin_us)
         require(isinstance(self.status_every_cycles, int) and self.status_every_cycles >= 1,
                 "status_every_cycles", "an integer >= 1", self.status_every_cycles)
-        require(self.lockstep_timeout_s > 0, "lockstep_timeout_s", "> 0",
-                self.lockstep_timeout_s)
+        require_finite_positive("lockstep_timeout_s", self.lockstep_timeout_s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,12 +132,16 @@ def parse_config(data: dict[str, Any]) -> FirmwareConfig:
         force_loop=_build(ForceLoopParams, data.get("force_loop", {}), "force_loop"),
     )
     bus = data.get("bus", "socketcan:vcan0")
-    require(isinstance(bus, str) and bool(bus), "bus", "a bus spec string", bus)
+    require(isinstance(bus, str) and bool(bus.strip()), "bus",
+            "a bus spec string (socketcan:can0, udp_multicast:239.74.163.2, auto)", bus)
+    log_dir = data.get("log_dir")
+    require(log_dir is None or (isinstance(log_dir, str) and bool(log_dir.strip())), "log_dir",
+            "a directory path (a string)", log_dir)
     return FirmwareConfig(
         bus=bus, controller=controller,
         safety=_build(SafetyParams, data.get("safety", {}), "safety"),
         loop=_build(LoopConfig, data.get("loop", {}), "loop"),
-        log_dir=data.get("log_dir"),
+        log_dir=log_dir,
     )
 
 

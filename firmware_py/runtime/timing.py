@@ -33,6 +33,21 @@ HIL_SYNC_PERIOD_S = 100e-3  # SEAT_HIL_SYNC cycle time (dbc/seat.dbc)
 MCL_CURRENT = 1
 MCL_FUTURE = 2
 
+PERCENTILES = (50.0, 90.0, 99.0, 99.9)
+
+
+def percentiles(values: object) -> dict[str, float]:
+    """p50, p90, p99, p99.9, max and n of a sample (any sequence numpy takes; {} when empty):
+    the one shape every timing figure of the project is reported in."""
+    import numpy as np
+
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return {}
+    q = np.percentile(a, PERCENTILES)
+    return {"p50": float(q[0]), "p90": float(q[1]), "p99": float(q[2]), "p99_9": float(q[3]),
+            "max": float(a.max()), "n": int(a.size)}
+
 
 @dataclass
 class RateKeeper:
