@@ -153,6 +153,8 @@ class PlantTruth(NamedTuple):
     endstop_force_n: float  # contact force on the seat, up positive
     is_endstop_engaged: bool
     endstop_hits: int  # rising edges of is_endstop_engaged since reset, counted per substep
+    tyre_liftoffs: int = 0  # tyres losing contact since reset (the credible truck; the paper's
+    # tyres pull and never lift off)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -377,22 +379,23 @@ def _advance(
 _KERNELS = (_rhs, _hermite, _rhs_at, _outputs, _damper_stiffness_per_s, _advance)
 
 
-def _flush_stale_kernel_caches() -> None:
-    """Drop this module's on-disk numba cache when truck.py or hydraulics.py has changed.
+def flush_stale_kernel_caches(kernels: tuple[Any, ...], modules: tuple[Any, ...],
+                              marker_name: str) -> None:
+    """Drop the on-disk numba cache of `kernels` when a file of `modules` has changed.
 
     numba keys a cached function to its own source file only, yet these kernels inline the
-    cores of truck.py and hydraulics.py: an edit there would otherwise run the old physics.
-    A SHA-256 of the two files is kept beside the cache; on a mismatch the kernels' cache
-    indexes are flushed, so they recompile once. Best effort: an unwritable or unusual cache
-    location leaves numba's own behaviour in place.
+    cores of other modules (truck.py and hydraulics.py here; the credible truck's components in
+    truck_model.py): an edit there would otherwise run the old physics. A SHA-256 of those
+    files is kept beside the cache (`marker_name`); on a mismatch the kernels' cache indexes
+    are flushed, so they recompile once. Best effort: an unwritable or unusual cache location
+    leaves numba's own behaviour in place.
     """
     digest = hashlib.sha256()
-    for module in (trk, hyd):
+    for module in modules:
         digest.update(Path(str(module.__file__)).read_bytes())
     stamp = digest.hexdigest()
-    kernels: tuple[Any, ...] = _KERNELS  # numba's Dispatcher does not type its cache
     try:
-        marker = Path(kernels[-1]._cache.cache_path) / "model.dependencies.sha256"
+        marker = Path(kernels[-1]._cache.cache_path) / marker_name
         if marker.is_file() and marker.read_text() == stamp:
             return
         for kernel in kernels:
@@ -400,6 +403,12 @@ def _flush_stale_kernel_caches() -> None:
         marker.write_text(stamp)
     except (AttributeError, OSError):
         return
+
+
+def _flush_stale_kernel_caches() -> None:
+    """This module's kernels inline truck.py's and hydraulics.py's cores."""
+    kernels: tuple[Any, ...] = _KERNELS  # numba's Dispatcher does not type its cache
+    flush_stale_kernel_caches(kernels, (trk, hyd), "model.dependencies.sha256")
 
 
 _flush_stale_kernel_caches()
