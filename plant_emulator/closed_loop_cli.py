@@ -11,7 +11,12 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from firmware_py.core.controllers import ControllerKind
-from plant_emulator.scenario import Scenario, add_scenario_arguments, scenario_from_args
+from plant_emulator.scenario import (
+    VEHICLES,
+    Scenario,
+    add_scenario_arguments,
+    scenario_from_args,
+)
 
 KINDS = [k.value for k in ControllerKind]
 
@@ -47,6 +52,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("--masses", default="50,75,100", help="kg")
     sweep.add_argument("--duration", type=float, default=20.0)
     sweep.add_argument("--seed", type=int, default=1)
+    sweep.add_argument("--vehicle", choices=VEHICLES, default=Scenario().vehicle,
+                       help="truck: the credible truck (docs/VEHICLE.md); paper: the paper's")
     sweep.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     _delay_argument(sweep)
     sweep.set_defaults(func=_cmd_sweep)
@@ -61,7 +68,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                              command_delay_s=args.command_delay_us * 1e-6)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
-    title = f"{args.controller}, {scenario.label()}, {args.driver_mass:g} kg"
+    title = f"{args.controller}, {scenario.label()}, {args.driver_mass:g} kg, {args.vehicle}"
     time_traces(result.log, args.out / "traces.png", title)
     spectra(result.log, args.out / "spectra.png", title)
     width = max(len(k) for k in result.metrics)
@@ -72,15 +79,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _one(job: tuple[str, str, float, float, float, int, float]) -> dict[str, object]:
+def _one(job: tuple[str, str, float, float, float, int, float, str]) -> dict[str, object]:
     from plant_emulator.closed_loop import run_closed_loop
 
-    kind, road_class, speed, mass, duration, seed, delay_us = job
+    kind, road_class, speed, mass, duration, seed, delay_us, vehicle = job
     scenario = Scenario(road="iso", road_class=road_class, speed_kmh=speed,
-                        duration_s=duration, driver_mass_kg=mass, seed=seed)
+                        duration_s=duration, driver_mass_kg=mass, seed=seed, vehicle=vehicle)
     m = run_closed_loop(scenario, ControllerKind(kind), command_delay_s=delay_us * 1e-6).metrics
-    return {"controller": kind, "road_class": road_class, "speed_kmh": speed,
-            "driver_mass_kg": mass, **m}
+    return {"vehicle": vehicle, "controller": kind, "road_class": road_class,
+            "speed_kmh": speed, "driver_mass_kg": mass, **m}
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -93,7 +100,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     jobs = list(itertools.product(
         controllers, [c.strip().upper() for c in args.road_classes.split(",")],
         [float(v) for v in args.speeds.split(",")], [float(v) for v in args.masses.split(",")],
-        [args.duration], [args.seed], [args.command_delay_us]))
+        [args.duration], [args.seed], [args.command_delay_us], [args.vehicle]))
     rows = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = [pool.submit(_one, job) for job in jobs]

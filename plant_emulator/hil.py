@@ -71,12 +71,14 @@ def choose_bus(requested: str) -> str:
         "vcan0), run seat-hil as root, or run it under scripts/vcan-vm -- seat-hil ...")
 
 
-def _controller_toml(kind: str, reference: str, lockstep_timeout_s: float) -> str:
-    lines = [f'[controller]\nkind = "{kind}"\n',
-             f"[loop]\nlockstep_timeout_s = {lockstep_timeout_s}\n"]
-    if reference == "paper_sine":
-        lines.append('[reference]\nkind = "sine"\namplitude_m = 0.05\nfrequency_hz = 0.5\n')
-    return "\n".join(lines)
+def _controller_toml(args: argparse.Namespace, lockstep_timeout_s: float) -> str:
+    """The controller's configuration for this scenario's vehicle: the one the in-process
+    closed loop uses (`closed_loop.controller_config`), so lockstep runs match it."""
+    from firmware_py.core.controllers import ControllerKind
+    from plant_emulator.closed_loop import controller_config, controller_toml
+
+    config = controller_config(ControllerKind(args.controller), scenario_from_args(args))
+    return controller_toml(config, lockstep_timeout_s)
 
 
 def _tail(path: Path, n: int = 15) -> str:
@@ -92,7 +94,7 @@ def orchestrate(bus: str, args: argparse.Namespace) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     scale = timeout_scale()
     (out / "controller.toml").write_text(
-        _controller_toml(args.controller, args.reference, 2.0 * scale))
+        _controller_toml(args, 2.0 * scale))
     py = sys.executable
     ctrl_cmd = [py, "-m", "firmware_py.runtime.cli", "--bus", bus, "--mode", args.mode,
                 "--config", str(out / "controller.toml"),
@@ -151,7 +153,7 @@ def orchestrate(bus: str, args: argparse.Namespace) -> dict[str, Any]:
         "controller": args.controller,
         "scenario": {"road": args.road, "road_class": args.road_class, "speed_kmh": args.speed,
                      "duration_s": args.duration, "driver_mass_kg": args.driver_mass,
-                     "seed": args.seed, "reference": args.reference},
+                     "seed": args.seed, "reference": args.reference, "vehicle": args.vehicle},
         "steps": plant_rep["steps"],
         "frames_lost": plant_rep["frames_lost"],
         "overruns": {"controller": ctrl_rep["overruns"], "plant": plant_rep["overruns"]},

@@ -20,11 +20,20 @@ from firmware_py.fieldlog import comfort
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 from plant_emulator.physics import hydraulics as hyd
 from plant_emulator.physics import road as roads
+from plant_emulator.physics.driver import DriverParams
 from plant_emulator.physics.model import Plant, PlantParams, PlantTruth
 from plant_emulator.physics.sensors import SensorParams, measure
 from plant_emulator.physics.truck import TruckParams
+from plant_emulator.physics.truck_model import (
+    TruckPlant,
+    TruckPlantParams,
+    road_columns,
+)
 
 ROAD_KINDS = ("iso", "paper_sine", "bump", "pothole", "flat")
+# "truck": the credible truck (physics/truck_model.py, docs/VEHICLE.md), the default for the
+# closed loop; "paper": the paper's 5-DOF truck (appendix eq. 26-30) as the paper gives it.
+VEHICLES = ("truck", "paper")
 REFERENCES = ("isolation", "paper_sine")
 SCENARIO_CODES = {name: i for i, name in enumerate(ROAD_KINDS, start=1)}
 # The valve driver opens the seat's bypass (passive seat) while the controller is not in
@@ -42,6 +51,9 @@ class Scenario:
         "bump" (half-sine, 0.05 m x 0.5 m) or "pothole" (0.05 m x 0.5 m), both at t = 1 s on
         track 1 and 2, or "flat".
     reference: "isolation" (x_hd = 0) or "paper_sine" (x_hd = 0.05 sin(pi t)).
+    vehicle: "truck" (the credible truck) or "paper" (the paper's 5-DOF truck).
+    driver_mass_kg: on the paper's truck the seat's mass m_h (driver + seat, eq. 1); on the
+        credible truck the driver's body mass (the seat carries 74 % of it: driver.py).
     """
 
     road: str = "iso"
@@ -53,8 +65,10 @@ class Scenario:
     reference: str = "isolation"
     sine_amplitude_m: float = 0.01  # chosen: the paper's 0.3 m at up to 10 Hz under a tyre
     # would ask 1200 m/s^2 of the axle; the frequency sweep is kept, the height scaled down
+    vehicle: str = "truck"
 
     def __post_init__(self) -> None:
+        require(self.vehicle in VEHICLES, "vehicle", f"one of {VEHICLES}", self.vehicle)
         require(self.road in ROAD_KINDS, "road", f"one of {ROAD_KINDS}", self.road)
         require(self.reference in REFERENCES, "reference", f"one of {REFERENCES}",
                 self.reference)
@@ -103,8 +117,11 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--road-class", default=d.road_class, help="ISO 8608 class A-H")
     g.add_argument("--speed", type=float, default=d.speed_kmh, help="vehicle speed [km/h]")
     g.add_argument("--duration", type=float, default=d.duration_s, help="simulated time [s]")
+    g.add_argument("--vehicle", choices=VEHICLES, default=d.vehicle,
+                   help="truck: the credible truck (cab on mounts, air seat, seated driver; "
+                   "docs/VEHICLE.md); paper: the paper's 5-DOF truck")
     g.add_argument("--driver-mass", type=float, default=d.driver_mass_kg,
-                   help="driver + seat mass [kg]")
+                   help="truck: the driver's body mass; paper: driver + seat mass m_h [kg]")
     g.add_argument("--reference", choices=REFERENCES, default=d.reference,
                    help="isolation (follow the cab slowly) or the paper's x_hd = 0.05 sin(pi t)")
     g.add_argument("--seed", type=int, default=d.seed, help="road and sensor-noise seed")
@@ -118,7 +135,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """
     return Scenario(road=args.road, road_class=args.road_class, speed_kmh=args.speed,
                     duration_s=args.duration, driver_mass_kg=args.driver_mass, seed=args.seed,
-                    reference=args.reference)
+                    reference=args.reference, vehicle=args.vehicle)
 
 
 def scenario_arguments(scenario: Scenario) -> list[str]:
@@ -126,11 +143,14 @@ def scenario_arguments(scenario: Scenario) -> list[str]:
     return ["--road", scenario.road, "--road-class", scenario.road_class,
             "--speed", repr(scenario.speed_kmh), "--duration", repr(scenario.duration_s),
             "--driver-mass", repr(scenario.driver_mass_kg), "--seed", str(scenario.seed),
-            "--reference", scenario.reference]
+            "--reference", scenario.reference, "--vehicle", scenario.vehicle]
 
 
-def plant_params_for(scenario: Scenario, is_bypassed: bool) -> PlantParams:
-    """The truck with this scenario's driver mass; bypassed for the passive seat."""
+def plant_params_for(scenario: Scenario, is_bypassed: bool) -> PlantParams | TruckPlantParams:
+    """The scenario's vehicle with its driver; bypassed for the passive seat."""
+    if scenario.vehicle == "truck":
+        return TruckPlantParams(driver=DriverParams(body_mass_kg=scenario.driver_mass_kg),
+                                is_actuator_bypassed=is_bypassed)
     return PlantParams(truck=TruckParams(seat_mass_kg=scenario.driver_mass_kg),
                        is_actuator_bypassed=is_bypassed)
 
@@ -179,7 +199,8 @@ class PlantRun:
     """One scenario on the plant: read sensors, apply a command for one period, log the truth."""
 
     def __init__(self, scenario: Scenario, is_bypassed: bool = False,
-                 sensors: SensorParams | None = None, params: PlantParams | None = None) -> None:
+                 sensors: SensorParams | None = None,
+                 params: PlantParams | TruckPlantParams | None = None) -> None:
         self.scenario = scenario
         self.is_bypassed = is_bypassed
         self.params = params or plant_params_for(scenario, is_bypassed)
@@ -187,12 +208,21 @@ class PlantRun:
         self.rng = np.random.default_rng(scenario.seed + 7919)
         n = scenario.steps
         t = np.arange(n + 1) * CONTROL_PERIOD_S
-        self.road = np.column_stack(scenario.build_road().sample(t))
-        self.plant = Plant(self.params, period_s=CONTROL_PERIOD_S,
-                           road_at_start=tuple(self.road[0]))
+        self.plant: Plant | TruckPlant
+        if isinstance(self.params, TruckPlantParams):
+            # the rear axle runs over the front's tracks, wheelbase / speed later
+            self.road = road_columns(scenario.build_road(), t, self.params.chassis.wheelbase_m,
+                                     scenario.speed_kmh)
+            self.plant = TruckPlant(self.params, period_s=CONTROL_PERIOD_S,
+                                    road_at_start=tuple(self.road[0]))
+        else:
+            self.road = np.column_stack(scenario.build_road().sample(t))
+            self.plant = Plant(self.params, period_s=CONTROL_PERIOD_S,
+                               road_at_start=tuple(self.road[0]))
         self.log = TruthLog(n)
         self.step_index = 0
         self.endstop_hits = 0
+        self.tyre_liftoffs = 0
         w = 2.0 * math.pi * 0.5
         self._ref = (lambda tt: 0.05 * math.sin(w * tt)) if scenario.reference == "paper_sine" \
             else (lambda tt: 0.0)
@@ -253,15 +283,18 @@ class PlantRun:
         else:
             self.plant.step(spool_command_m, end)
         self.step_index += 1
-        self.endstop_hits = self.plant.truth().endstop_hits
+        truth = self.plant.truth()
+        self.endstop_hits = truth.endstop_hits
+        self.tyre_liftoffs = truth.tyre_liftoffs
 
     def metrics(self, settle_s: float = 1.0) -> dict[str, float]:
         return plant_metrics(self.log.columns(), self.endstop_hits, settle_s,
-                             self.params.hydraulics.supply_pressure_pa)
+                             self.params.hydraulics.supply_pressure_pa, self.tyre_liftoffs)
 
 
 def plant_metrics(cols: dict[str, np.ndarray], endstop_hits: int, settle_s: float = 1.0,
-                  supply_pressure_pa: float | None = None) -> dict[str, float]:
+                  supply_pressure_pa: float | None = None,
+                  tyre_liftoffs: int = 0) -> dict[str, float]:
     """The issue's comfort and effort figures from a truth log (comfort over t >= settle_s).
 
     With `supply_pressure_pa` (and the log's supply flow) also the actuator's mean hydraulic
@@ -278,6 +311,7 @@ def plant_metrics(cols: dict[str, np.ndarray], endstop_hits: int, settle_s: floa
         "force_rms_n": float(np.sqrt(np.mean(cols["force_n"][late] ** 2))),
         "stroke_peak_m": float(np.max(np.abs(cols["stroke_m"]))),
         "endstop_hits": int(endstop_hits),
+        "tyre_liftoffs": int(tyre_liftoffs),
         "spool_total_variation_m_per_s": float(
             np.sum(np.abs(np.diff(cols["command_m"][late]))) / duration),
         "tracking_error_rms_m": float(np.sqrt(np.mean(

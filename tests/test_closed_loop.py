@@ -15,7 +15,8 @@ from plant_emulator.physics.sensors import SensorParams
 from plant_emulator.scenario import Scenario
 from plant_emulator.sim_cli import main
 
-ROAD = Scenario(road="iso", road_class="C", speed_kmh=60.0, duration_s=6.0)
+# The paper's truck: these figures are pinned on it (the credible truck: tests/test_vehicle.py)
+ROAD = Scenario(road="iso", road_class="C", speed_kmh=60.0, duration_s=6.0, vehicle="paper")
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +46,7 @@ def test_passive_seat_uses_no_actuator(runs) -> None:
 
 def test_command_delay_costs_isolation() -> None:
     """The real-time bus delay is not free: 0.9 ms of it loses part of the isolation."""
-    short = Scenario(duration_s=4.0)
+    short = Scenario(duration_s=4.0, vehicle="paper")
     now = run_closed_loop(short, ControllerKind.SMC_QFT).metrics["seat_percent"]
     late = run_closed_loop(short, ControllerKind.SMC_QFT,
                            command_delay_s=0.9e-3).metrics["seat_percent"]
@@ -57,7 +58,7 @@ def test_paper_sine_reference_is_tracked() -> None:
     hydraulics and the estimator: to 2 mm with noise-free sensors. With the accelerometer's
     0.05 m/s^2 of noise the integrated base estimate wanders by about a centimetre over
     seconds (what an inertial estimate gives up), and the absolute tracking with it."""
-    flat = Scenario(road="flat", reference="paper_sine", duration_s=4.0)
+    flat = Scenario(road="flat", reference="paper_sine", duration_s=4.0, vehicle="paper")
     # noise-free channels repeat their bits, which the frozen-sensor check rightly calls stuck
     no_frozen_check = SafetyParams(frozen_sensor_cycles=10**9)
     ideal = run_closed_loop(flat, ControllerKind.SMC_QFT, sensors=SensorParams.ideal(),
@@ -91,3 +92,12 @@ def test_sweep_cli_writes_csv_and_figure(tmp_path: Path) -> None:
 def test_bad_scenario_names_the_field(tmp_path: Path, capsys) -> None:
     assert main(["run", "--driver-mass", "-5", "--out", str(tmp_path)]) == 2
     assert "driver_mass_kg" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("vehicle", ["truck", "paper"])
+def test_run_cli_runs_both_vehicles(tmp_path: Path, vehicle: str) -> None:
+    rc = main(["run", "--controller", "smc_qft", "--vehicle", vehicle, "--duration", "1.5",
+               "--out", str(tmp_path)])
+    assert rc == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["endstop_hits"] == 0 and m["tyre_liftoffs"] == 0

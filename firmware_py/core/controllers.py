@@ -131,19 +131,29 @@ def _base_context(context: object) -> tuple[float, float]:
 
 @dataclass(frozen=True, slots=True)
 class SeatForceModel:
-    """f = -F_h(d_h, d_h')/m_h for the seat on the truck (eq. 1, appendix force law).
+    """f = -F_h(d_h, d_h')/m for the seat on its suspension (eq. 1), from the measured stroke.
 
-    The stroke d_h is measured, so the seat force F_h = k_h(d + d^3) + C_h(1 + |d'|^2) d' is known
-    up to the sensor and estimator errors; the mass is known only within its bounds. With the
-    base motion (p_b, v_b) from the estimator as context, the seat state (x, v) gives
-    d = x - p_b, d' = v - v_b, and
+    The law's plant is one mass m on the seat's spring and damper, moved by the actuator
+    (eq. 25). The stroke d_h is measured, so the seat force is known up to the sensor and
+    estimator errors; the mass only within its bounds. With the base motion (p_b, v_b) from
+    the estimator as context, the seat state (x, v) gives d = x - p_b, d' = v - v_b, and
 
         f_es = -F_h(d, d') / m_es
-        F    = |F_h| max|1/m_es - 1/m| + (dF_h + dF_af) / m_min
+        F    = max|f - f_es| over the mass bounds + (dF_h + dF_af + F_body) / m_min
 
-    where dF_h = k_h(1 + 3 d^2) stroke_error + C_h(1 + 3 d'^2) stroke_rate_error bounds the seat
-    force error from the measurement errors, and dF_af bounds the force loop's tracking error
-    (the law's U is a force demand, not the force itself).
+    The seat force, by `is_cubic`:
+    * True (the paper's truck): F_h = k_h(d + d^3) + C_h(1 + |d'|^2) d' (appendix);
+    * False (the credible truck's air seat): F_h = k d + C d', linear about the ride height.
+    `is_levelled`: the spring is a levelled air spring, whose rate is proportional to the mass
+    it carries (k = m w_n^2, `spring_n_per_m` being the rate with m_es): its share of f is then
+    -k d / m_es for every mass, exact, and only the damper's share is uncertain through m.
+
+    dF_h = k(1 + 3 d^2) stroke_error + C(1 + 3 d'^2) stroke_rate_error bounds the seat force
+    error from the measurement errors (without the cubic terms: k and C), dF_af the force
+    loop's tracking error (the law's U is a force demand, not the force itself), and
+    `body_force_n` the seated body's own dynamics on the credible truck: the law's m moves as
+    one mass, the driver on the cushion does not, and the difference between the cushion's
+    force and the rigid-body force m_driver x'' is bounded by it (docs/TUNING.md).
     """
 
     masses: MassBounds = field(default_factory=MassBounds)
@@ -152,25 +162,44 @@ class SeatForceModel:
     stroke_error_m: float = 2e-4  # chosen: sensor resolution + noise, with margin
     stroke_rate_error_mps: float = 0.02  # chosen: filtered-derivative error, with margin
     force_error_n: float = 30.0  # chosen: force-loop tracking error bound
+    is_cubic: bool = True  # the paper's force law
+    is_levelled: bool = False
+    body_force_n: float = 0.0
 
     def __post_init__(self) -> None:
         require_finite_positive("spring_n_per_m", self.spring_n_per_m)
         require(self.damping_ns_per_m >= 0.0, "damping_ns_per_m", ">= 0", self.damping_ns_per_m)
-        for name in ("stroke_error_m", "stroke_rate_error_mps", "force_error_n"):
+        for name in ("stroke_error_m", "stroke_rate_error_mps", "force_error_n",
+                     "body_force_n"):
             require(getattr(self, name) >= 0.0, name, ">= 0", getattr(self, name))
+        for name in ("is_cubic", "is_levelled"):
+            require(isinstance(getattr(self, name), bool), name, "true or false",
+                    getattr(self, name))
 
     def estimate(self, position_m: float, velocity_mps: float, context: object) -> ModelEstimate:
         base_position, base_velocity = _base_context(context)
         d = position_m - base_position
         dd = velocity_mps - base_velocity
-        f_h = self.spring_n_per_m * (d + d**3) + self.damping_ns_per_m * (1.0 + dd * dd) * dd
+        k = self.spring_n_per_m
+        c = self.damping_ns_per_m
+        if self.is_cubic:
+            f_spring = k * (d + d**3)
+            f_damper = c * (1.0 + dd * dd) * dd
+            k_local = k * (1.0 + 3.0 * d * d)
+            c_local = c * (1.0 + 3.0 * dd * dd)
+        else:
+            f_spring = k * d
+            f_damper = c * dd
+            k_local = k
+            c_local = c
         m = self.masses
         inv_es = 1.0 / m.mass_es_kg
         mass_error = max(abs(inv_es - 1.0 / m.mass_min_kg), abs(inv_es - 1.0 / m.mass_max_kg))
-        force_error = (self.spring_n_per_m * (1.0 + 3.0 * d * d) * self.stroke_error_m
-                       + self.damping_ns_per_m * (1.0 + 3.0 * dd * dd) * self.stroke_rate_error_mps
-                       + self.force_error_n)
-        return ModelEstimate(-f_h * inv_es, abs(f_h) * mass_error + force_error / m.mass_min_kg)
+        uncertain = abs(f_damper) if self.is_levelled else abs(f_spring + f_damper)
+        force_error = (k_local * self.stroke_error_m + c_local * self.stroke_rate_error_mps
+                       + self.force_error_n + self.body_force_n)
+        return ModelEstimate(-(f_spring + f_damper) * inv_es,
+                             uncertain * mass_error + force_error / m.mass_min_kg)
 
 
 # --- diagnostics and the controllers ------------------------------------------------------
