@@ -56,9 +56,9 @@ class ChassisParams:
     front_axle_roll_inertia_kg_m2: float = 450.0  # 700 kg at 0.8 m radius of gyration
     rear_axle_roll_inertia_kg_m2: float = 800.0  # 1200 kg at 0.8 m
     # suspension, per side; damping for a ratio ~0.3 on the sprung bounce (issue: 0.2-0.4)
-    front_spring_n_per_m: float = 400e3  # leaf spring (front ride 1.6-1.8 Hz)
+    front_spring_n_per_m: float = 450e3  # leaf spring
     front_damper_ns_per_m: float = 28e3
-    rear_spring_n_per_m: float = 500e3  # air suspension (rear ride ~1.4 Hz)
+    rear_spring_n_per_m: float = 600e3  # air suspension
     rear_damper_ns_per_m: float = 38e3
     front_spring_half_spacing_m: float = 0.45  # springs under the frame rails
     rear_spring_half_spacing_m: float = 0.55
