@@ -36,13 +36,16 @@ from plant_emulator.scenario import PASSIVE_MODES, PlantRun, Scenario, quantize_
 # The law's one mass is the suspended seat: its 20 kg frame plus the 74 % of the driver the
 # seat carries; bounds for drivers of 41-122 kg.
 TRUCK_MASSES = MassBounds(mass_min_kg=50.0, mass_max_kg=110.0)
-# Bound on the seated body's dynamic force beyond the rigid-body m x'' (SeatForceModel).
+# Bound on the seated body's dynamic force beyond the rigid-body m x'' (SeatForceModel):
+# measured on the passive truck, 5 s, 100 kg: max 39 N on class C at 90 km/h (16 N with 50 kg
+# at 60 km/h); class D with bumper contacts reaches 1.4 kN, which no sensible F covers.
 TRUCK_BODY_FORCE_N = 60.0
-TRUCK_GAINS = SlidingGains(lambda_per_s=20.0, eta_mps2=0.1, alpha_per_s=0.0)
+# Tuned by scripts/tune_truck.py (docs/TUNING.md): class C at 60/90 km/h, 50/100 kg, 570 us.
+TRUCK_GAINS = SlidingGains(lambda_per_s=10.0, eta_mps2=0.1, alpha_per_s=0.0)
 TRUCK_PHI_INITIAL = 0.1
-TRUCK_SKYHOOK_NS_PER_M = 1500.0
-# +-60 mm of free stroke: never ask for more than 40 mm of it
-TRUCK_REFERENCE = IsolationReference(follow_hz=1.0, stroke_budget_m=0.04)
+TRUCK_SKYHOOK_NS_PER_M = 3000.0
+# +-60 mm of free stroke: never ask for more than 40 mm of it; follow the cab below 0.5 Hz
+TRUCK_REFERENCE = IsolationReference(follow_hz=0.5, stroke_budget_m=0.04)
 
 
 def truck_seat_model(masses: MassBounds = TRUCK_MASSES) -> SeatForceModel:

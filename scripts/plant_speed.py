@@ -8,7 +8,11 @@ precomputed two-track sine road with a fixed open-loop spool command pattern, on
 the integrator check: the same run with the internal step halved must change the seat
 acceleration RMS by less than 1 %.
 
-    python scripts/bench_plant.py [--sim-seconds 20] [--repeats 10] [--dt-internal 1e-4]
+    python scripts/plant_speed.py [--vehicle paper|truck|both] [--sim-seconds 20]
+        [--repeats 10] [--dt-internal 1e-4]
+
+`--vehicle truck` measures the credible truck (`physics.truck_model.TruckPlant`, 34 states),
+whose rear axle gets the same two-track road 0.27 s later (4.5 m at 60 km/h).
 
 Prints a Markdown table. The requirement it checks: 1 s simulated in <= 50 ms of wall time on
 one core (real-time factor >= 20).
@@ -27,6 +31,9 @@ import numpy as np
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 from plant_emulator.physics.model import DEFAULT_DT_INTERNAL_S, Plant, PlantParams
 from plant_emulator.physics.sensors import SensorParams, measure
+from plant_emulator.physics.truck_model import TruckPlant
+
+REAR_DELAY_PERIODS = 270  # the truck's rear axle: 4.5 m wheelbase at 60 km/h
 
 REQUIRED_WALL_PER_SIM_S = 0.050
 
@@ -64,11 +71,28 @@ def with_bump_and_pulse(roads, commands):
     return [tuple(r) for r in roads], commands
 
 
-def halving_check(dt_internal_s, commands, roads):
+def make_plant(vehicle: str, dt_internal_s: float) -> Plant | TruckPlant:
+    if vehicle == "truck":
+        return TruckPlant(dt_internal_s=dt_internal_s, period_s=CONTROL_PERIOD_S)
+    return Plant(PlantParams(), dt_internal_s=dt_internal_s, period_s=CONTROL_PERIOD_S)
+
+
+def for_vehicle(vehicle: str, roads):
+    """The truck's 8 road values: the two tracks at the front axle, then at the rear axle
+    REAR_DELAY_PERIODS later (at rest before the road reaches it)."""
+    if vehicle != "truck":
+        return roads
+    rest = (0.0, 0.0, 0.0, 0.0)
+    return [tuple(r) + (tuple(roads[k - REAR_DELAY_PERIODS]) if k >= REAR_DELAY_PERIODS
+                        else rest) for k, r in enumerate(roads)]
+
+
+def halving_check(vehicle, dt_internal_s, commands, roads):
     """(rms at dt, rms at dt / 2, relative change, end-stop hits, refined periods)."""
     rms = []
+    roads = for_vehicle(vehicle, roads)
     for dt in (dt_internal_s, 0.5 * dt_internal_s):
-        plant = Plant(PlantParams(), dt_internal_s=dt, period_s=CONTROL_PERIOD_S)
+        plant = make_plant(vehicle, dt)
         _, acc = run_once(plant, commands, roads, False)
         rms.append(float(np.sqrt(np.mean(acc**2))))
         if dt == dt_internal_s:
@@ -76,7 +100,8 @@ def halving_check(dt_internal_s, commands, roads):
     return rms[0], rms[1], abs(rms[0] - rms[1]) / rms[1], hits, refined
 
 
-def run_once(plant: Plant, commands, roads, with_sensors: bool) -> tuple[float, np.ndarray]:
+def run_once(plant: Plant | TruckPlant, commands, roads, with_sensors: bool
+             ) -> tuple[float, np.ndarray]:
     """One run from rest; returns (wall seconds, seat acceleration per period)."""
     plant.reset(road_at_start=roads[0])
     rng = np.random.default_rng(1)
@@ -97,15 +122,22 @@ def main() -> None:
     parser.add_argument("--sim-seconds", type=float, default=20.0)
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--dt-internal", type=float, default=DEFAULT_DT_INTERNAL_S)
+    parser.add_argument("--vehicle", choices=("paper", "truck", "both"), default="both")
     args = parser.parse_args()
+    for vehicle in (("paper", "truck") if args.vehicle == "both" else (args.vehicle,)):
+        bench(vehicle, args)
+
+
+def bench(vehicle: str, args: argparse.Namespace) -> None:
 
     n = round(args.sim_seconds / CONTROL_PERIOD_S)
     sim_s = n * CONTROL_PERIOD_S
-    roads = road_samples(n)
+    base_roads = road_samples(n)
+    roads = for_vehicle(vehicle, base_roads)
     commands = spool_commands(n)
 
     t0 = time.perf_counter()
-    plant = Plant(PlantParams(), dt_internal_s=args.dt_internal, period_s=CONTROL_PERIOD_S)
+    plant = make_plant(vehicle, args.dt_internal)
     init_s = time.perf_counter() - t0
 
     rows = []
@@ -116,15 +148,16 @@ def main() -> None:
         p50, p90 = np.percentile(per_sim_s, [50, 90])
         rows.append((label, p50, p90))
 
-    bump_roads, pulse_commands = with_bump_and_pulse(roads, commands)
+    bump_roads, pulse_commands = with_bump_and_pulse(base_roads, commands)
     checks = [
-        ("sine road, open-loop spool", *halving_check(args.dt_internal, commands, roads)),
+        ("sine road, open-loop spool",
+         *halving_check(vehicle, args.dt_internal, commands, base_roads)),
         ("+ bump and spool pulse (end-stops)",
-         *halving_check(args.dt_internal, pulse_commands, bump_roads)),
+         *halving_check(vehicle, args.dt_internal, pulse_commands, bump_roads)),
     ]  # fmt: skip
 
-    print(f"## Plant benchmark ({platform.python_implementation()} {platform.python_version()}, "
-          f"{platform.machine()}, one core)\n")  # fmt: skip
+    print(f"## Plant benchmark, {vehicle}'s truck ({platform.python_implementation()} "
+          f"{platform.python_version()}, {platform.machine()}, one core)\n")  # fmt: skip
     print(f"- simulated per run: {sim_s:g} s, {n} control periods of {CONTROL_PERIOD_S * 1e3:g} ms,"
           f" {args.repeats} repeats")  # fmt: skip
     print(f"- internal step: {args.dt_internal * 1e3:g} ms ({plant.substeps_per_period} RK4 "
@@ -148,6 +181,8 @@ def main() -> None:
         ok = "yes" if change < 0.01 else "NO"
         print(f"| {label} | {rms:.5f} m/s^2 | {rms_half:.5f} m/s^2 | {100.0 * change:.2e} % "
               f"| {ok} | {hits} | {refined} |")  # fmt: skip
+    print()
+
 
 if __name__ == "__main__":
     main()
