@@ -274,8 +274,8 @@ flush_stale_kernel_caches(_KERNELS, (chs, cb, sts, drv, hyd), "truck_model.depen
 # ---------------------------------------------------------------------------------------------
 
 
-def derivatives(t: float, x: np.ndarray, u: Sequence[float], params: TruckPlantParams
-                ) -> np.ndarray:
+def derivatives(t: float, x: np.ndarray, u: Sequence[float] | np.ndarray,
+                params: TruckPlantParams) -> np.ndarray:
     """dx/dt of the whole truck, the convention's f(t, x, u, params): u = (spool_command_m,
     the 8 road values). t is unused (time-invariant).
 
@@ -338,7 +338,7 @@ class TruckPlant:
         self._warm_up()
         self.reset(x0, road_at_start)
 
-    def _args(self) -> tuple[np.ndarray, ...]:
+    def _args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return self._cp, self._kp, self._sp, self._dp, self._hp
 
     def _warm_up(self) -> None:
