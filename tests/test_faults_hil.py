@@ -68,7 +68,8 @@ def _lockstep_run(base: Path, name: str, args: list[str]) -> dict[str, Any]:
     out = base / name.replace(" ", "_").replace("%", "pc").replace("@", "at").replace("/", "")
     r = run_hil(out, [
         Start("ctl", "controller", ["--mode", "lockstep"]), Sleep(2.0),
-        Start("plant", "plant", ["--mode", "lockstep", "--duration", str(LOCKSTEP_S), *args]),
+        Start("plant", "plant", [*PAPER, "--mode", "lockstep", "--duration", str(LOCKSTEP_S),
+                                 *args]),
         Wait("plant"), Wait("ctl", 30.0)])
     return _row(name, r, "ctl", "plant")
 
@@ -134,12 +135,15 @@ REALTIME_S = 3.0
 # SCHED_FIFO for both processes: this shared VM is loaded by other jobs, and a realtime HIL at
 # normal priority misses so many frames that it never leaves INIT (measured: load 5 on 2 CPUs)
 RT = ["--mode", "realtime", "--priority", "60"]
+# seat-controller runs its default configuration, which is the paper's truck's: so does the
+# plant (the credible truck's plant also takes about 1 s longer to start)
+PAPER = ["--vehicle", "paper"]
 
 
 def _realtime(tmp_path: Path, name: str, fault_args: list[str]) -> dict[str, Any]:
     r = run_hil(tmp_path, [
         Start("ctl", "controller", RT), Sleep(2.0),
-        Start("plant", "plant", [*RT, "--duration", str(REALTIME_S),
+        Start("plant", "plant", [*PAPER, *RT, "--duration", str(REALTIME_S),
                                  *fault_args]),
         Wait("plant"), Wait("ctl", 30.0)])
     return _row(name, r, "ctl", "plant")
@@ -162,7 +166,7 @@ def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
         tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
         Start("ctl", "controller", RT), Sleep(2.0),
-        Start("plant", "plant", [*RT, "--duration", "6"]),
+        Start("plant", "plant", [*PAPER, *RT, "--duration", "6"]),
         Sleep(2.5), Kill("ctl"), Sleep(0.5),
         Start("ctl2", "controller", RT),
         Wait("plant"), Wait("ctl2", 30.0)])
@@ -183,9 +187,9 @@ def test_plant_killed_controller_goes_safe_and_follows_the_restarted_plant(
         tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
         Start("ctl", "controller", RT), Sleep(2.0),
-        Start("plant", "plant", [*RT, "--duration", "10"]),
+        Start("plant", "plant", [*PAPER, *RT, "--duration", "10"]),
         Sleep(3.5), Kill("plant"), Sleep(0.5),  # seat-plant takes about 2 s to start here
-        Start("plant2", "plant", [*RT, "--duration", "2.5", "--run-id", "2"]),
+        Start("plant2", "plant", [*PAPER, *RT, "--duration", "2.5", "--run-id", "2"]),
         Wait("plant2"), Wait("ctl", 30.0)])
     c = r.controller("ctl")
     assert r.returncodes["ctl"] == 0 and r.returncodes["plant2"] == 0, r.stderr
