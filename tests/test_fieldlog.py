@@ -175,7 +175,7 @@ def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Pat
     r = run_hil(tmp_path, [
         Start("log", "logger", ["--flush-s", "0.2", "--summary-s", "1"]),
         Start("ctl", "controller", ["--mode", "lockstep"]), Sleep(2.0),
-        Start("plant", "plant", ["--mode", "lockstep", "--duration", "2"]),
+        Start("plant", "plant", ["--vehicle", "paper", "--mode", "lockstep", "--duration", "2"]),
         Wait("plant"), Wait("ctl", 30.0), Sleep(0.5)])  # the logger is stopped by the driver
     rec = json.loads((tmp_path / "log" / "recorder.json").read_text())
     c, p = r.controller("ctl"), r.plant("plant")
