@@ -88,12 +88,14 @@ def choose_bus(requested: str) -> tuple[str, bool]:
         f"it under scripts/vcan-vm -- seat-hil ...")
 
 
-def _controller_toml(kind: str, reference: str, lockstep_timeout_s: float) -> str:
-    lines = [f'[controller]\nkind = "{kind}"\n',
-             f"[loop]\nlockstep_timeout_s = {lockstep_timeout_s}\n"]
-    if reference == "paper_sine":
-        lines.append('[reference]\nkind = "sine"\namplitude_m = 0.05\nfrequency_hz = 0.5\n')
-    return "\n".join(lines)
+def _controller_toml(args: argparse.Namespace, lockstep_timeout_s: float) -> str:
+    """The controller's configuration for this scenario's vehicle: the one the in-process
+    closed loop uses (`closed_loop.controller_config`), so lockstep runs match it."""
+    from firmware_py.core.controllers import ControllerKind
+    from plant_emulator.closed_loop import controller_config, controller_toml
+
+    config = controller_config(ControllerKind(args.controller), scenario_from_args(args))
+    return controller_toml(config, lockstep_timeout_s)
 
 
 def hil_plan(args: argparse.Namespace, out: Path) -> list:
@@ -148,7 +150,7 @@ def make_report(bus: str, netns: bool, args: argparse.Namespace, out: Path,
         "scenario": {"road": scenario.road, "road_class": scenario.road_class,
                      "speed_kmh": scenario.speed_kmh, "duration_s": scenario.duration_s,
                      "driver_mass_kg": scenario.driver_mass_kg, "seed": scenario.seed,
-                     "reference": scenario.reference},
+                     "reference": scenario.reference, "vehicle": scenario.vehicle},
         "steps": plant_rep.get("steps"),
         "steps_planned": scenario.steps,
         "frames_lost": plant_rep.get("frames_lost"),
@@ -194,8 +196,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.candump is not None:
         args.candump = check_output_file(args.candump.resolve(), "--candump")
     bus, netns = choose_bus(args.bus)
-    write_atomic(out / "controller.toml",
-                 _controller_toml(args.controller, args.reference, 2.0 * timeout_scale()))
+    write_atomic(out / "controller.toml", _controller_toml(args, 2.0 * timeout_scale()))
     (out / "report.json").unlink(missing_ok=True)
     result = run_plan(out, hil_plan(args, out), bus=bus, netns=netns)
     report = make_report(bus, netns, args, out, result)
