@@ -31,9 +31,11 @@ from __future__ import annotations
 import dataclasses
 import errno
 import ipaddress
+import os
 import socket
 import time
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -476,3 +478,196 @@ def _safe_id(codec: FrameCodec, name: str) -> int:
         return codec.frame_id(name)
     except Exception:  # noqa: BLE001 - unknown name: reported by the caller
         return -1
+
+
+# --- log files: python-can's writers and readers (used by firmware_py.fieldlog) ----------------
+# The field logger writes and reads CAN log files through python-can's own writers and
+# `can.LogReader`, so that everything the ecosystem's tools open is what it writes; this is the
+# one place those classes are touched. docs/FIELD-LOGGING.md says what each format keeps on a
+# power cut.
+
+#: The formats `seat-log record` writes, by name, and the file suffix of each (python-can picks
+#: its writer by the suffix: CanutilsLogWriter, BLFWriter, MF4Writer).
+LOG_WRITE_FORMATS: dict[str, str] = {"candump": ".log", "blf": ".blf", "mf4": ".mf4"}
+
+#: The suffixes `read_log` reads through `can.LogReader`: candump log (also the one
+#: `python -m can.logger` writes, with its trailing R/T direction), Vector ASC and BLF, ASAM MF4.
+LOG_READ_SUFFIXES: dict[str, str] = {".log": "candump", ".asc": "asc", ".blf": "blf",
+                                     ".mf4": "mf4"}
+
+MF4_EXTRA_HINT = "MF4 needs asammdf: pip install 'active-truck-seat[mf4]'"
+
+#: Uncompressed bytes of one frame in python-can's MF4 writer: its CAN_DataFrame record
+#: (76 bytes) and the float64 time stamp. Used to estimate an open MF4 file's size for rotation.
+_MF4_FRAME_BYTES = 76 + 8
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class LoggedFrame:
+    """One frame of a log file, as `read_log` yields it.
+
+    `timestamp_s` is what the file holds: epoch seconds for what `seat-log record` and candump
+    write; ASC files may hold seconds from the start of the measurement.
+    """
+
+    timestamp_s: float
+    frame_id: int
+    data: bytes
+    is_extended_id: bool = False
+    is_remote_frame: bool = False
+    is_error_frame: bool = False
+
+
+def mf4_available() -> bool:
+    """True when asammdf (the `mf4` extra) is importable, which python-can's MF4 classes need."""
+    try:
+        import asammdf  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _require_mf4(path: Path) -> None:
+    from firmware_py.core.errors import UnavailableError
+
+    if not mf4_available():
+        raise UnavailableError(f"{path}: {MF4_EXTRA_HINT}")
+
+
+class LogFileWriter:
+    """One log file written by python-can's writer for its format (`open_log_writer`).
+
+    `sync()` puts on disk what the format allows before the file is closed:
+
+    * candump: every line written so far (flush + fsync): a power cut loses at most what came
+      after the last sync, and every line on disk is complete.
+    * blf: the open container is closed and written (python-can's BLFWriter keeps up to
+      128 KiB of frames in memory until a container fills), the file header is rewritten with
+      the current object count and size, then fsync: the file on disk is a complete BLF up to
+      the last sync. This uses BLFWriter's `_flush` and `_write_header`, the same two steps
+      its `stop()` takes (python-can 4.x has no public flush).
+    * mf4: nothing. python-can's MF4Writer hands every frame to asammdf, which keeps them in
+      a temporary file (in $TMPDIR) and writes the .mf4 only at `close()`: until then a power
+      cut loses the whole open file, so rotation (`--rotate-s`) bounds the loss.
+
+    `size_bytes()` is the file's size as far as python-can can tell (candump: bytes written;
+    blf: bytes written + the open container, uncompressed), for mf4 an estimate of the
+    uncompressed records (`_MF4_FRAME_BYTES` a frame): python-can's MF4Writer.file_size reads
+    an attribute asammdf 8 no longer has. The .mf4 on disk is smaller (compressed).
+    """
+
+    def __init__(self, path: Path, fmt: str, channel: str) -> None:
+        self.path = Path(path)
+        self.fmt = fmt
+        self.frames = 0
+        try:
+            if fmt == "candump":
+                self._writer: Any = can.CanutilsLogWriter(self.path, channel=channel)
+            elif fmt == "blf":
+                self._writer = can.BLFWriter(self.path)
+            elif fmt == "mf4":
+                _require_mf4(self.path)
+                self._writer = can.MF4Writer(self.path)
+            else:
+                raise ConfigError(f"format: must be one of {sorted(LOG_WRITE_FORMATS)}, "
+                                  f"got {fmt!r}")
+        except OSError as err:
+            raise CanLinkError(f"{self.path}: cannot write the log ({err.strerror or err})"
+                               ) from err
+
+    def write(self, timestamp_s: float, frame_id: int, data: bytes, *,
+              is_extended_id: bool = False) -> None:
+        """Write one received classic data frame."""
+        self._writer.on_message_received(can.Message(
+            timestamp=timestamp_s, arbitration_id=frame_id, data=data,
+            is_extended_id=is_extended_id, is_rx=True))
+        self.frames += 1
+
+    def size_bytes(self) -> int:
+        """The file's size so far (see the class), bytes."""
+        if self.fmt == "mf4":
+            return self.frames * _MF4_FRAME_BYTES
+        return int(self._writer.file_size())
+
+    def sync(self) -> None:
+        """Put on disk what the format allows before close (see the class)."""
+        if self.fmt == "mf4":
+            return
+        fh = self._writer.file
+        if self.fmt == "blf":
+            self._writer._flush()
+            end = fh.tell()
+            fh.seek(0)
+            self._writer._write_header(end)
+            fh.seek(end)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+    def close(self) -> None:
+        """Finish the file (BLF: final header; MF4: asammdf writes the whole file) and fsync."""
+        self._writer.stop()
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def open_log_writer(path: Path, fmt: str, *, channel: str = "can0") -> LogFileWriter:
+    """A new log file at `path` in format `fmt` (a key of `LOG_WRITE_FORMATS`); `channel` is
+    the interface name candump lines carry.
+
+    Raises:
+        ConfigError: unknown format.
+        UnavailableError: mf4 without asammdf (the `mf4` extra).
+        CanLinkError: the file cannot be created.
+    """
+    return LogFileWriter(path, fmt, channel)
+
+
+def log_format_of(path: Path) -> str:
+    """The format `read_log` reads `path` as, from its suffix.
+
+    Raises:
+        ConfigError: an unknown suffix (the message lists the ones read).
+    """
+    fmt = LOG_READ_SUFFIXES.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise ConfigError(f"{path}: unknown log format {Path(path).suffix or '(no suffix)'!r}; "
+                          f"reads {', '.join(f'{s} ({f})' for s, f in LOG_READ_SUFFIXES.items())}")
+    return fmt
+
+
+def read_log(path: Path) -> Iterable[LoggedFrame]:
+    """The frames of one log file, in file order, through `can.LogReader` (a generator: the
+    file is streamed, never held whole).
+
+    Raises:
+        ConfigError: unknown suffix, a missing file, or a file the reader cannot parse (the
+            message names the file and how many frames were read before the fault).
+        UnavailableError: an .mf4 file without asammdf.
+    """
+    path = Path(path)
+    fmt = log_format_of(path)
+    if fmt == "mf4":
+        _require_mf4(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such log file")
+    count = 0
+    try:
+        reader = can.LogReader(str(path))
+        try:
+            for msg in reader:
+                yield LoggedFrame(float(msg.timestamp), int(msg.arbitration_id),
+                                  bytes(msg.data), bool(msg.is_extended_id),
+                                  bool(msg.is_remote_frame), bool(msg.is_error_frame))
+                count += 1
+        finally:
+            reader.stop()
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror or err})") from err
+    except Exception as err:  # noqa: BLE001 - the readers raise many types for a bad file
+        # (ValueError, struct.error, BLFParseError, zlib.error, asammdf's MdfException): the
+        # file is user input, so each means the same thing here
+        raise ConfigError(f"{path}: not a readable {fmt} log (after {count} frames: "
+                          f"{type(err).__name__}: {err})") from err

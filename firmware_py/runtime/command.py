@@ -84,7 +84,11 @@ def setup_logging(prog: str, verbosity: int) -> None:
     handler.setFormatter(logging.Formatter(f"{prog}: %(message)s"))
     handler._seat = True  # type: ignore[attr-defined]
     root.addHandler(handler)
-    root.setLevel(level)
+    # the project's loggers ("seat.*") at the chosen level; other libraries' INFO lines stay
+    # out unless -v (pandas, which asammdf imports when python-can loads, logs "NumExpr
+    # defaulting to N threads" at INFO on every start)
+    root.setLevel(level if verbosity > 0 else max(level, logging.WARNING))
+    log.setLevel(level)
 
 
 def _toml_value(value: object) -> str:

@@ -129,11 +129,14 @@ def parse_config(data: dict[str, Any]) -> FirmwareConfig:
     )
     bus = data.get("bus", "socketcan:vcan0")
     require(isinstance(bus, str) and bool(bus), "bus", "a bus spec string", bus)
+    log_dir = data.get("log_dir")
+    require(log_dir is None or (isinstance(log_dir, str) and bool(log_dir)), "log_dir",
+            "a directory path (a string)", log_dir)
     return FirmwareConfig(
         bus=bus, controller=controller,
         safety=_build(SafetyParams, data.get("safety", {}), "safety"),
         loop=_build(LoopConfig, data.get("loop", {}), "loop"),
-        log_dir=data.get("log_dir"),
+        log_dir=log_dir,
     )
 
 
