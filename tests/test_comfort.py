@@ -18,7 +18,6 @@ from firmware_py.fieldlog.comfort import (
     a8,
     comfort_band,
     ride_figures,
-    seat_percent,
     vdv,
     weighted_rms,
     wk_biquads,
@@ -119,13 +118,12 @@ def test_frequency_response_over_band_at_1khz_within_1_5_percent() -> None:
     assert np.max(np.abs(np.abs(h) / analog - 1)) < 0.015
 
 
-def test_filter_equals_scipy_sosfilt_and_state_is_its_zi() -> None:
+def test_filter_equals_scipy_sosfilt() -> None:
     x = np.random.default_rng(3).normal(size=20_011)
     filt = WkFilter(FS)
     y = filt.process(x)
-    y_ref, zf = ss.sosfilt(filt.sos, x, zi=np.zeros((4, 2)))
+    y_ref, _ = ss.sosfilt(filt.sos, x, zi=np.zeros((4, 2)))
     np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(filt.state, zf.ravel(), rtol=0, atol=1e-11)
 
 
 @settings(max_examples=25, deadline=None)
@@ -138,14 +136,6 @@ def test_streaming_in_chunks_equals_one_shot(chunks: list[int]) -> None:
     streamed = np.concatenate([filt.process(x[a:b]) for a, b in zip(edges[:-1], edges[1:],
                                                                         strict=True)])
     np.testing.assert_allclose(streamed, one_shot, rtol=0, atol=1e-11)
-
-
-def test_reset_returns_to_rest() -> None:
-    x = np.random.default_rng(1).normal(size=3000)
-    filt = WkFilter(FS)
-    first = filt.process(x)
-    filt.reset()
-    np.testing.assert_array_equal(filt.process(x), first)
 
 
 def test_filter_rejects_low_sample_rate_and_bad_input() -> None:
@@ -184,17 +174,6 @@ def test_a_w_of_sine_is_amplitude_over_root2_times_wk(f_hz: float) -> None:
     t = np.arange(int(30.0 * FS)) / FS
     a_wk = wk_filter(a * np.sin(2 * np.pi * f_hz * t), FS)[int(10.0 * FS):]  # 20 s steady
     assert weighted_rms(a_wk) == pytest.approx(a / math.sqrt(2) * wk_weighting(f_hz), rel=0.02)
-
-
-def test_seat_percent() -> None:
-    x = np.random.default_rng(5).normal(size=10_000)
-    assert seat_percent(x, x, FS) == pytest.approx(100.0, rel=1e-12)
-    assert seat_percent(0.362 * x, x, FS) == pytest.approx(36.2, rel=1e-9)
-    with pytest.raises(ConfigError, match=r"^floor_accel:"):
-        seat_percent(x, np.zeros_like(x), FS)
-    with pytest.raises(ConfigError, match=r"^floor_accel:"):
-        seat_percent(x, x[:-1], FS)
-
 
 
 def test_ride_figures_judge_the_late_part_of_whole_filtered_signals() -> None:

@@ -48,7 +48,6 @@ __all__ = [
     "WkParams",
     "a8",
     "comfort_band",
-    "seat_percent",
     "vdv",
     "weighted_rms",
     "wk_biquads",
@@ -238,15 +237,6 @@ class WkFilter:
         self._powers = powers
         self._state = np.zeros(n)
 
-    @property
-    def state(self) -> np.ndarray:
-        """A copy of the filter state (sections' (s1, s2) in cascade order, scipy `zi` layout)."""
-        return self._state.copy()
-
-    def reset(self) -> None:
-        """Return to rest (zero state)."""
-        self._state[:] = 0.0
-
     def process(self, x: np.ndarray) -> np.ndarray:
         """Weight the next chunk of acceleration; returns a_wk for the same samples, m/s^2.
 
@@ -343,31 +333,6 @@ def vdv(a_w_signal: np.ndarray, fs_hz: float) -> float:
     return float((np.sum(a2 * a2) / fs_hz) ** 0.25)
 
 
-def seat_percent(seat_accel: np.ndarray, floor_accel: np.ndarray, fs_hz: float) -> float:
-    """SEAT % = a_w(seat) / a_w(floor) * 100, both Wk-weighted (van Niekerk et al. 2003).
-
-    Seat effective amplitude transmissibility on the r.m.s. basis (ISO 10326-1 style), %.
-    Below 100 the seat isolates, above it amplifies.
-
-    Args:
-        seat_accel: unweighted vertical acceleration at the seat pan, m/s^2.
-        floor_accel: unweighted vertical acceleration at the seat base (floor), m/s^2,
-            same length and sample rate.
-        fs_hz: sample rate, Hz, >= `MIN_SAMPLE_RATE_HZ`.
-
-    Raises:
-        ConfigError: a signal is empty, non-finite or of another length, `fs_hz` is out of
-            range, or the floor's weighted r.m.s. is zero.
-    """
-    seat = _as_signal("seat_accel", seat_accel)
-    floor = _as_signal("floor_accel", floor_accel)
-    require(seat.size == floor.size, "floor_accel", f"as long as seat_accel ({seat.size})",
-            floor.size)
-    a_floor = weighted_rms(wk_filter(floor, fs_hz))
-    require(a_floor > 0.0, "floor_accel", "a signal with non-zero weighted r.m.s.", a_floor)
-    return 100.0 * weighted_rms(wk_filter(seat, fs_hz)) / a_floor
-
-
 def a8(a_w: float, duration_s: float) -> float:
     """Daily vibration exposure A(8) = k a_w sqrt(T / 8 h), m/s^2, with k = 1 (vertical).
 
@@ -391,6 +356,10 @@ def a8(a_w: float, duration_s: float) -> float:
 def ride_figures(seat_accel: np.ndarray, floor_accel: np.ndarray, fs_hz: float,
                  late: slice | np.ndarray) -> dict[str, float]:
     """The comfort figures of a run: seat and floor a_w, seat VDV, SEAT % and seat A(8).
+
+    SEAT % = a_w(seat) / a_w(floor) * 100, both Wk-weighted (van Niekerk et al. 2003): the
+    seat's effective amplitude transmissibility on the r.m.s. basis (ISO 10326-1 style);
+    below 100 the seat isolates, above it amplifies.
 
     Both signals are Wk-filtered whole (the filter starts from rest at their first sample)
     and judged over `late` (a slice or boolean mask: the run after its settling time), so

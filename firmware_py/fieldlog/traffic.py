@@ -191,7 +191,7 @@ class TrafficStats:
 
 class PeriodSummary:
     """The recorder's per-period rows: traffic of the period, seat and floor a_w of the period
-    and so far, seat VDV so far.
+    and so far, the seat's crest factor of the period, seat VDV so far.
 
     One Wk filter per signal and kind of total, never restarted: the period accumulators are
     reset with `reset_totals`, which keeps the filter state, so the 0.4 Hz band limit does not
@@ -221,7 +221,10 @@ class PeriodSummary:
         self._seat_total.update(seat)
         row = {"frames": p.frames, "refused": p.refused, "commands": p.commands,
                "sensor_steps": int(accel.size), "sensor_steps_lost": p.steps_lost,
+               "sensor_s_period": round(self._floor_period.duration_s, 3),
                "seat_aw_mps2_period": round(self._seat_period.a_w, 6),
+               # ISO 2631-1 clause 6.2.1: above 9 the r.m.s. understates shocks (see VDV)
+               "seat_crest_factor_period": round(self._seat_period.crest_factor, 3),
                "floor_aw_mps2_period": round(self._floor_period.a_w, 6),
                "seat_aw_mps2_so_far": round(self._seat_total.a_w, 6),
                "floor_aw_mps2_so_far": round(self._floor_total.a_w, 6),
