@@ -189,6 +189,15 @@ def test_writer_rotates_by_age(tmp_path: Path) -> None:
     assert [len(list(read_log(f))) for f in log.files] == [2, 2, 2]
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_a_file_without_frames_is_not_left_behind(tmp_path: Path, fmt: str) -> None:
+    log = RotatingLog(tmp_path, RecordSettings(format=fmt))
+    log.open()  # as `record` does before the first frame
+    assert len(list(tmp_path.iterdir())) == 1
+    log.close()
+    assert log.files == [] and list(tmp_path.iterdir()) == []
+
+
 def test_candump_sync_puts_the_lines_on_disk(tmp_path: Path) -> None:
     clock = FakeClock()
     log = RotatingLog(tmp_path, RecordSettings(flush_s=1.0), clock=clock)

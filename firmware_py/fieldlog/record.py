@@ -78,6 +78,11 @@ class RotatingLog:
         self._synced = 0.0
         self._since_size_check = 0
 
+    def open(self) -> None:
+        """Open the first file now (`record` does, so that a directory or temporary folder it
+        cannot write is an error before the recording starts, not a count of write errors)."""
+        self._open(self.clock())
+
     def _open(self, now: float) -> None:
         self.close()
         stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(time.time()))
@@ -114,8 +119,13 @@ class RotatingLog:
             self._synced = now
 
     def close(self) -> None:
+        """Close the open file; one that got no frame (the logger stopped before any traffic)
+        is removed, so a log directory holds no file that `summarize` would refuse."""
         if self._file is not None:
             self._file.close()
+            if self._file.frames == 0:
+                self._file.path.unlink()
+                self.files.remove(self._file.path)
             self._file = None
 
 
@@ -228,10 +238,12 @@ def record(bus: Any, directory: Path, settings: RecordSettings, *, channel: str,
 
     Raises:
         ConfigError: `directory` is not a directory.
+        CanLinkError: the first log file cannot be created.
     """
     if not directory.is_dir():
         raise ConfigError(f"log directory {directory}: not a directory")
     rec = Recorder(bus, directory, settings, channel=channel)
+    rec.log.open()
     rec.start()
     try:
         stop.wait(duration_s)

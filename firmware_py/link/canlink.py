@@ -572,8 +572,9 @@ class LogFileWriter:
                 raise ConfigError(f"format: must be one of {sorted(LOG_WRITE_FORMATS)}, "
                                   f"got {fmt!r}")
         except OSError as err:
-            raise CanLinkError(f"{self.path}: cannot write the log ({err.strerror or err})"
-                               ) from err
+            where = " (asammdf keeps the open file in $TMPDIR)" if fmt == "mf4" else ""
+            raise CanLinkError(f"{self.path}: cannot write the log{where}: "
+                               f"{err.strerror or err}") from err
 
     def write(self, timestamp_s: float, frame_id: int, data: bytes, *,
               is_extended_id: bool = False) -> None:
