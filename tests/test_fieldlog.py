@@ -465,9 +465,12 @@ def test_mf4_without_asammdf_says_which_extra(tmp_path: Path,
 # --- HIL --------------------------------------------------------------------------------------
 @pytest.mark.hil
 @pytest.mark.skipif(hil_skip_reason() is not None, reason=str(hil_skip_reason()))
-def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Path,
+                                                                   fmt: str) -> None:
+    """`seat-log record` as its own process beside a lockstep HIL run, in each format."""
     r = run_hil(tmp_path, [
-        Start("log", "logger", ["--flush-s", "0.2", "--summary-s", "1"]),
+        Start("log", "logger", ["--flush-s", "0.2", "--summary-s", "1", "--format", fmt]),
         Start("ctl", "controller", ["--mode", "lockstep"]), Sleep(2.0),
         Start("plant", "plant", ["--mode", "lockstep", "--duration", "2"]),
         Wait("plant"), Wait("ctl", 30.0), Sleep(0.5)])  # the logger is stopped by the driver
@@ -475,8 +478,9 @@ def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Pat
     c, p = r.controller("ctl"), r.plant("plant")
     logged = [m for f in rec["files"] for m in can.LogReader(f)]
     sent = p["link"]["tx_ok"] + c["link"]["tx_ok"]
+    assert rec["format"] == fmt and Path(rec["files"][0]).suffix == EXT[fmt]
     assert rec["dropped"] == 0 and len(logged) == sent == rec["written"]
-    m = summarize(Path(rec["files"][0]), tmp_path / "summary")
+    m = summarize([Path(f) for f in rec["files"]], tmp_path / "summary")
     truth = r.metrics("plant")
     assert m["sensor_steps"] == 2000 and m["sensor_steps_lost"] == 0
     assert m["floor_aw_mps2"] == pytest.approx(truth["floor_aw_mps2"], rel=0.1)
