@@ -344,8 +344,14 @@ def test_summarize_reads_a_rotated_set_as_one_run(tmp_path: Path) -> None:
 
 
 # --- export ------------------------------------------------------------------------------------
-def test_export_writes_named_channels_with_units_asammdf_reads(tmp_path: Path) -> None:
+@pytest.mark.parametrize("chunk", [37, 65536])
+def test_export_writes_named_channels_with_units_asammdf_reads(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunk: int) -> None:
     from asammdf import MDF
+
+    from firmware_py.fieldlog import export
+
+    monkeypatch.setattr(export, "CHUNK_FRAMES", chunk)  # 37: streamed in many pieces
 
     frames = sensor_frames(200, stroke_amp_m=0.01)
     frames += [CODEC.encode_command(1e-4 * k, 2, k, k % 15) for k in range(50)]

@@ -10,7 +10,8 @@ channel showing it. Frames of other identifiers, lengths, or that are not classi
 frames are counted and left out.
 
 Time: the file's start time (MDF header) is the first frame's time stamp, UTC; the channel
-time stamps are seconds from it.
+time stamps are seconds from it. Streamed: each message's frames go to asammdf
+`CHUNK_FRAMES` at a time.
 """
 
 from __future__ import annotations
@@ -40,11 +41,43 @@ def require_asammdf() -> None:
         raise UnavailableError(f"export: {MF4_EXTRA_HINT}") from err
 
 
+#: Frames of one message gathered before they are handed to asammdf: the export is streamed,
+#: its memory bounded by this (times the messages and signals), not by the log's length.
+CHUNK_FRAMES = 65536
+
+
 @dataclass
 class _MessageSeries:
-    frame_id: int
+    """One message's channel group: its frames not yet handed to asammdf."""
+
+    message: Any  # the cantools message
+    group: int | None = None  # asammdf's group index once the first chunk is in
     times: array[float] = field(default_factory=lambda: array("d"))
     values: dict[str, array[float]] = field(default_factory=dict)
+
+    def add(self, time_s: float, decoded: Any) -> None:
+        self.times.append(time_s)
+        for name, column in self.values.items():
+            column.append(float(decoded[name]))
+
+    def flush(self, mdf: Any, signal_type: Any) -> None:
+        """Hand the gathered frames to `mdf` (the first time as a new channel group)."""
+        if not self.times:
+            return
+        times = np.array(self.times, dtype=float)
+        columns = [np.array(self.values[sig.name], dtype=float) for sig in self.message.signals]
+        if self.group is None:
+            name = self.message.name
+            self.group = mdf.append(
+                [signal_type(samples=column, timestamps=times, name=f"{name}.{sig.name}",
+                             unit=sig.unit or "", comment=sig.comment or "")
+                 for sig, column in zip(self.message.signals, columns, strict=True)],
+                acq_name=name,
+                comment=f"{name} (0x{self.message.frame_id:03X}), decoded with the seat DBC")
+        else:
+            mdf.extend(self.group, [(times, None), *((column, None) for column in columns)])
+        self.times = array("d")
+        self.values = {name: array("d") for name in self.values}
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,48 +105,41 @@ def export(paths: Sequence[Path], out: Path) -> ExportResult:
     series: dict[str, _MessageSeries] = {}
     frames = skipped = 0
     t0: float | None = None
-    for frame in log_frames(files):
-        frames += 1
-        message = None if (frame.is_extended_id or frame.is_remote_frame
-                           or frame.is_error_frame) else by_id.get(frame.frame_id)
-        if message is None or len(frame.data) != message.length:
-            skipped += 1
-            continue
-        try:
-            decoded: Any = message.decode(frame.data, decode_choices=False, scaling=True)
-        except Exception:  # noqa: BLE001 - cantools raises several types for a bad payload
-            skipped += 1
-            continue
-        s = series.get(message.name)
-        if s is None:
-            s = series[message.name] = _MessageSeries(
-                message.frame_id, values={sig.name: array("d") for sig in message.signals})
-        t0 = frame.timestamp_s if t0 is None else t0
-        s.times.append(frame.timestamp_s)
-        for name, column in s.values.items():
-            column.append(float(decoded[name]))
-    start = t0 if t0 is not None else 0.0
     mdf: Any = MDF(version="4.10")
-    mdf.header.start_time = datetime.fromtimestamp(start, UTC)
-    channels: list[str] = []
-    for name, s in series.items():
-        message = db.get_message_by_name(name)
-        times = np.frombuffer(s.times, dtype=float) - start
-        signals = []
-        for sig in message.signals:
-            channel = f"{name}.{sig.name}"
-            signals.append(Signal(samples=np.frombuffer(s.values[sig.name], dtype=float),
-                                  timestamps=times, name=channel, unit=sig.unit or "",
-                                  comment=sig.comment or ""))
-            channels.append(channel)
-        mdf.append(signals, acq_name=name,
-                   comment=f"{name} (0x{s.frame_id:03X}), decoded with the seat DBC")
-    tmp = atomic_path(out)
     try:
-        mdf.save(tmp, overwrite=True, compression=2)
-        os.replace(tmp, out)
+        for frame in log_frames(files):
+            frames += 1
+            message = None if (frame.is_extended_id or frame.is_remote_frame
+                               or frame.is_error_frame) else by_id.get(frame.frame_id)
+            if message is None or len(frame.data) != message.length:
+                skipped += 1
+                continue
+            try:
+                decoded: Any = message.decode(frame.data, decode_choices=False, scaling=True)
+            except Exception:  # noqa: BLE001 - cantools raises several types for a bad payload
+                skipped += 1
+                continue
+            if t0 is None:
+                t0 = frame.timestamp_s
+                mdf.header.start_time = datetime.fromtimestamp(t0, UTC)
+            s = series.get(message.name)
+            if s is None:
+                s = series[message.name] = _MessageSeries(
+                    message, values={sig.name: array("d") for sig in message.signals})
+            s.add(frame.timestamp_s - t0, decoded)
+            if len(s.times) >= CHUNK_FRAMES:
+                s.flush(mdf, Signal)
+        for s in series.values():
+            s.flush(mdf, Signal)
+        channels = [f"{name}.{sig.name}" for name, s in series.items()
+                    for sig in s.message.signals]
+        tmp = atomic_path(out)
+        try:
+            mdf.save(tmp, overwrite=True, compression=2)
+            os.replace(tmp, out)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
     finally:
         mdf.close()
-        if tmp.exists():
-            tmp.unlink()
     return ExportResult(out, frames, frames - skipped, skipped, tuple(channels))
