@@ -379,6 +379,36 @@ def test_export_writes_named_channels_with_units_asammdf_reads(
 
 
 # --- the command line: settings and bad input --------------------------------------------------
+def test_record_command_logs_a_virtual_bus(tmp_path: Path) -> None:
+    """`seat-log record` itself (in this process: python-can's virtual bus is in-process)."""
+    channel = f"seat-log-{uuid.uuid4().hex}"
+    done = threading.Event()
+
+    def send() -> None:
+        tx = open_bus(f"virtual:{channel}")
+        frames = sensor_frames(20)
+        while not done.is_set():
+            for frame_id, data in frames:
+                tx.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            time.sleep(0.01)
+        tx.shutdown()
+
+    sender = threading.Thread(target=send)
+    sender.start()
+    try:
+        rc = cli.main(["record", "--bus", f"virtual:{channel}", "--dir", str(tmp_path / "d"),
+                       "--format", "blf", "--duration", "1", "--summary-s", "0.3"])
+    finally:
+        done.set()
+        sender.join(10)
+    assert rc == 0
+    rec = json.loads((tmp_path / "d" / "recorder.json").read_text())
+    assert rec["format"] == "blf" and rec["dropped"] == 0 and rec["written"] > 0
+    assert sum(1 for f in rec["files"] for _ in read_log(Path(f))) == rec["written"]
+    rows = (tmp_path / "d" / "summary.jsonl").read_text().splitlines()
+    assert len(rows) >= 2 and json.loads(rows[-1])["written_total"] == rec["written"]
+
+
 def test_print_config_shows_the_effective_settings(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     cfg = tmp_path / "seat.toml"

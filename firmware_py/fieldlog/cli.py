@@ -108,14 +108,16 @@ def _cmd_record(args: argparse.Namespace) -> int:
     stop = threading.Event()
     # SIGTERM (systemd stop) and Ctrl-C end the recording normally: files closed and synced,
     # the last summary row and recorder.json written, exit 0
-    signal.signal(signal.SIGTERM, lambda *a: stop.set())
-    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    previous = {sig: signal.signal(sig, lambda *a: stop.set())
+                for sig in (signal.SIGTERM, signal.SIGINT)}
     log.info("recording %s to %s (%s)", spec, log_dir, plan["format"])
     try:
         stats = record(bus, log_dir, settings, channel=channel, stop=stop,
                        duration_s=plan["duration"])
     finally:
         bus.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     log.info("%d frames written, %d dropped, %d files", stats["written"], stats["dropped"],
              len(stats["files"]))
     if stats["write_errors"]:
