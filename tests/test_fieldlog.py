@@ -19,7 +19,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from hil_util import Sleep, Start, Wait, hil_skip_reason, run_hil
+from hil_util import Sleep, Start, Wait, WaitLine, hil_skip_reason, run_hil
 
 from firmware_py.core.signals import Measurements
 from firmware_py.fieldlog import cli, comfort
@@ -96,6 +96,22 @@ def run_recorder(rec: Recorder, n_frames: int) -> None:
 
 
 # --- formats: a round trip each -----------------------------------------------------------------
+def test_fieldlog_reaches_python_can_only_through_canlink() -> None:
+    """The architecture's rule (only firmware_py/link/canlink.py imports `can`), for this room:
+    its writers and readers are canlink's `open_log_writer` and `read_log`."""
+    import ast
+
+    room = Path(cli.__file__).parent
+    offenders = []
+    for path in sorted(room.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n == "can" or n.startswith("can.") for n in names):
+                offenders.append(path.name)
+    assert offenders == []
+
+
 def test_cli_formats_are_the_link_formats() -> None:
     assert cli.FORMATS == tuple(canlink.LOG_WRITE_FORMATS) == FORMATS
 
@@ -504,10 +520,15 @@ def test_mf4_without_asammdf_says_which_extra(tmp_path: Path,
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Path,
                                                                    fmt: str) -> None:
-    """`seat-log record` as its own process beside a lockstep HIL run, in each format."""
+    """`seat-log record` as its own process beside a lockstep HIL run, in each format; with
+    candump, `python -m can.logger` records beside it (docs/CAN.md's capture) and
+    `summarize` reads that file too."""
+    capture = tmp_path / "can-logger.log"
+    watch = [Start("dump", "canlogger", [str(capture)])] if fmt == "candump" else []
     r = run_hil(tmp_path, [
+        *watch,
         Start("log", "logger", ["--flush-s", "0.2", "--summary-s", "1", "--format", fmt]),
-        Start("ctl", "controller", ["--mode", "lockstep"]), Sleep(2.0),
+        Start("ctl", "controller", ["--mode", "lockstep"]), WaitLine("ctl", "seat-controller: bus"),
         Start("plant", "plant", ["--mode", "lockstep", "--duration", "2"]),
         Wait("plant"), Wait("ctl", 30.0), Sleep(0.5)])  # the logger is stopped by the driver
     rec = json.loads((tmp_path / "log" / "recorder.json").read_text())
@@ -522,3 +543,8 @@ def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Pat
     assert m["floor_aw_mps2"] == pytest.approx(truth["floor_aw_mps2"], rel=0.1)
     # the estimated seat figure is within 15 % of the truth (docs/FIELD-LOGGING.md)
     assert m["seat_aw_mps2"] == pytest.approx(truth["seat_aw_mps2"], rel=0.15)
+    if fmt == "candump":  # python-can's own logger: lines end in " R"; the same run
+        assert capture.read_text().splitlines()[0].endswith(" R")
+        theirs = summarize(capture, tmp_path / "summary-can-logger")
+        assert theirs["sensor_steps"] == 2000 and theirs["frames"] == m["frames"]
+        assert theirs["seat_aw_mps2"] == pytest.approx(m["seat_aw_mps2"], rel=1e-9)
