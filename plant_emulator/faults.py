@@ -24,7 +24,7 @@ from firmware_py.core.errors import ConfigError
 from firmware_py.core.signals import Measurements
 from firmware_py.link.e2e import next_counter
 
-SENSORS = tuple(f.name for f in dataclasses.fields(Measurements))
+SENSORS = Measurements._fields
 
 
 def _span(text: str, name: str) -> tuple[int, int]:
@@ -116,10 +116,10 @@ class FaultInjector:
             name = self.stuck[0]
             if self._stuck_value is None:
                 self._stuck_value = getattr(meas, name)
-            meas = dataclasses.replace(meas, **{name: self._stuck_value})
+            meas = meas._replace(**{name: self._stuck_value})
         if self.drift is not None:
             name, rate = self.drift
-            meas = dataclasses.replace(meas, **{name: getattr(meas, name) + rate * step * 1e-3})
+            meas = meas._replace(**{name: getattr(meas, name) + rate * step * 1e-3})
         return meas
 
     def frames(self, frames: list[tuple[int, bytes]], step: int) -> list[tuple[int, bytes]]:

@@ -15,7 +15,6 @@ drains them. The properties:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -243,7 +242,7 @@ def test_readings_with_nan_inf_and_wild_values_never_leave_the_limits(
     for i, (value, field, step) in enumerate(values):
         names = ("sprung_accel_mps2", "roll_rad", "spool_position_m", "pressure_drop_pa",
                  "stroke_m")
-        m = dataclasses.replace(base, **{names[field]: value})
+        m = base._replace(**{names[field]: value})
         out = app.cycle(SensorReading(m, (i if step > 65535 else step) % 65536))
         check_output(out, before)
         before = out

@@ -128,7 +128,6 @@ def test_stuck_spool_is_implausible_after_tracking_cycles() -> None:
 
 @pytest.mark.parametrize("channel", ["stroke_m", "pressure_drop_pa", "sprung_accel_mps2"])
 def test_frozen_channel_is_implausible_after_frozen_sensor_cycles(channel: str) -> None:
-    import dataclasses
 
     b = active_bench()
     frozen = meas(stroke_m=0.002, pressure_pa=3e5, accel=0.1)
@@ -138,7 +137,7 @@ def test_frozen_channel_is_implausible_after_frozen_sensor_cycles(channel: str) 
         k = b.step
         m = meas(spool_m=b.last.spool_command_m, stroke_m=1e-5 * (k % 5),
                  pressure_pa=2e3 * (k % 4), accel=0.01 * (k % 7))
-        b.reading(dataclasses.replace(m, **{channel: getattr(frozen, channel)}))
+        b.reading(m._replace(**{channel: getattr(frozen, channel)}))
         if b.mode is Mode.SAFE:
             break
     assert b.last.fault is FaultCode.IMPLAUSIBLE and n == P.frozen_sensor_cycles + 1  # repeats

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import NamedTuple
 
 from firmware_py.core.errors import ConfigError, require, require_finite, require_finite_positive
 from firmware_py.core.estimator import Estimator, EstimatorParams, SeatStateEstimate
@@ -123,13 +124,13 @@ class FollowFilter:
 
 def _base_context(context: object) -> tuple[float, float]:
     """The law's context for SeatForceModel: (base position [m], base velocity [m/s])."""
-    if not (isinstance(context, tuple) and len(context) == 2):
-        raise TypeError(f"SeatForceModel needs (base_position_m, base_velocity_mps), got "
-                        f"{context!r}")
-    return float(context[0]), float(context[1])
+    if context.__class__ is tuple and len(context) == 2:  # type: ignore[arg-type]
+        return context  # type: ignore[return-value]
+    raise TypeError(f"SeatForceModel needs (base_position_m, base_velocity_mps), got "
+                    f"{context!r}")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)  # not slots: it keeps derived constants beside its fields
 class SeatForceModel:
     """f = -F_h(d_h, d_h')/m for the seat on its suspension (eq. 1), from the measured stroke.
 
@@ -175,6 +176,13 @@ class SeatForceModel:
         for name in ("is_cubic", "is_levelled"):
             require(isinstance(getattr(self, name), bool), name, "true or false",
                     getattr(self, name))
+        # derived constants (not fields: no config names them), once instead of every cycle
+        m = self.masses
+        inv_es = 1.0 / m.mass_es_kg
+        object.__setattr__(self, "_inv_es", inv_es)
+        object.__setattr__(self, "_mass_error", max(abs(inv_es - 1.0 / m.mass_min_kg),
+                                                    abs(inv_es - 1.0 / m.mass_max_kg)))
+        object.__setattr__(self, "_mass_min_kg", m.mass_min_kg)
 
     def estimate(self, position_m: float, velocity_mps: float, context: object) -> ModelEstimate:
         base_position, base_velocity = _base_context(context)
@@ -192,22 +200,21 @@ class SeatForceModel:
             f_damper = c * dd
             k_local = k
             c_local = c
-        m = self.masses
-        inv_es = 1.0 / m.mass_es_kg
-        mass_error = max(abs(inv_es - 1.0 / m.mass_min_kg), abs(inv_es - 1.0 / m.mass_max_kg))
+        inv_es: float = self._inv_es  # type: ignore[attr-defined]
         uncertain = abs(f_damper) if self.is_levelled else abs(f_spring + f_damper)
         force_error = (k_local * self.stroke_error_m + c_local * self.stroke_rate_error_mps
                        + self.force_error_n + self.body_force_n)
         return ModelEstimate(-(f_spring + f_damper) * inv_es,
-                             uncertain * mass_error + force_error / m.mass_min_kg)
+                             uncertain * self._mass_error  # type: ignore[attr-defined]
+                             + force_error / self._mass_min_kg)  # type: ignore[attr-defined]
 
 
 # --- diagnostics and the controllers ------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class ControllerDiagnostics:
-    """One cycle of a controller (NaN where a controller has no such quantity)."""
+class ControllerDiagnostics(NamedTuple):
+    """One cycle of a controller (NaN where a controller has no such quantity; a NamedTuple:
+    built every cycle)."""
 
     force_desired_n: float
     pressure_desired_pa: float

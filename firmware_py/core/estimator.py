@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from firmware_py.core.errors import require_finite, require_finite_positive
 from firmware_py.core.signals import Measurements
@@ -45,9 +46,9 @@ class EstimatorParams:
         require_finite("seat_lever_m", self.seat_lever_m)
 
 
-@dataclass(frozen=True, slots=True)
-class SeatStateEstimate:
-    """The states the law needs, from the measurements (SI units)."""
+class SeatStateEstimate(NamedTuple):
+    """The states the law needs, from the measurements (SI units; built every cycle: a
+    NamedTuple)."""
 
     seat_position_m: float  # x_h (absolute, high-passed)
     seat_velocity_mps: float  # x_h'
@@ -76,11 +77,20 @@ class Estimator:
         self._base_position = 0.0
         self._prev_stroke: float | None = None
         self._stroke_rate = 0.0
+        self._dt_s = -1.0  # the period the two filter gains below were computed for
+
+    def _gains(self, dt_s: float) -> tuple[float, float]:
+        """(high-pass gain, stroke-rate low-pass gain) for period dt_s, computed once per
+        period length (they are constants of the loop's fixed period)."""
+        if dt_s != self._dt_s:
+            p = self.params
+            self._k = 1.0 / (1.0 + 2.0 * math.pi * p.highpass_hz * dt_s)
+            self._g = 1.0 - math.exp(-2.0 * math.pi * p.stroke_rate_lowpass_hz * dt_s)
+            self._dt_s = dt_s
+        return self._k, self._g
 
     def step(self, meas: Measurements, dt_s: float) -> SeatStateEstimate:
-        p = self.params
-        wc_dt = 2.0 * math.pi * p.highpass_hz * dt_s
-        k = 1.0 / (1.0 + wc_dt)
+        k, g = self._gains(dt_s)
         a = meas.sprung_accel_mps2
         if self._prev_accel is None:
             self._prev_accel = a
@@ -95,10 +105,9 @@ class Estimator:
             self._prev_stroke = d
         raw_rate = (d - self._prev_stroke) / dt_s
         self._prev_stroke = d
-        g = 1.0 - math.exp(-2.0 * math.pi * p.stroke_rate_lowpass_hz * dt_s)
         self._stroke_rate += g * (raw_rate - self._stroke_rate)
 
-        lever = p.seat_lever_m * math.sin(meas.roll_rad)
+        lever = self.params.seat_lever_m * math.sin(meas.roll_rad)
         return SeatStateEstimate(
             seat_position_m=self._base_position + d,
             seat_velocity_mps=self._base_velocity + self._stroke_rate,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from firmware_py.core.errors import require, require_finite_positive
 
@@ -83,8 +84,7 @@ class ForceLoopParams:
                 self.prediction_s)
 
 
-@dataclass(frozen=True, slots=True)
-class ForceLoopDiagnostics:
+class ForceLoopDiagnostics(NamedTuple):  # built every cycle: a NamedTuple
     pressure_desired_pa: float
     flow_desired_m3ps: float
     spool_unlimited_m: float
@@ -97,9 +97,16 @@ class ForceLoop:
     """Streaming force loop; its only state is the pressure error integral."""
 
     def __init__(self, valve: ValveModel | None = None, params: ForceLoopParams | None = None):
-        self.valve = valve or ValveModel()
-        self.params = params or ForceLoopParams()
+        self.valve = v = valve or ValveModel()
+        self.params = p = params or ForceLoopParams()
         self._integral_pa = 0.0
+        # the step's constants, once (the same expressions the step used to evaluate)
+        self._p_limit = p.pressure_limit_fraction * v.supply_pressure_pa
+        self._w_p = 2.0 * math.pi * p.pressure_bandwidth_hz
+        self._compliance = v.total_volume_m3 / (4.0 * v.bulk_modulus_pa)
+        self._p_load_limit = 0.999 * v.supply_pressure_pa
+        self._orifice_gain = v.orifice_gain
+        self._limit = self.spool_limit_m
 
     def reset(self) -> None:
         self._integral_pa = 0.0
@@ -120,23 +127,22 @@ class ForceLoop:
         """The spool command [m] for one control period."""
         v, p = self.valve, self.params
         stroke_rate_mps -= p.prediction_s * base_accel_mps2
-        p_limit = p.pressure_limit_fraction * v.supply_pressure_pa
+        p_limit = self._p_limit
         p_desired = force_desired_n / v.piston_area_m2
         is_force_limited = abs(p_desired) > p_limit
         p_desired = max(-p_limit, min(p_limit, p_desired))
         error = p_desired - pressure_pa
-        w_p = 2.0 * math.pi * p.pressure_bandwidth_hz
-        p_rate = w_p * (error + self._integral_pa)
-        compliance = v.total_volume_m3 / (4.0 * v.bulk_modulus_pa)
-        flow = compliance * p_rate + v.leakage_m5_per_ns * pressure_pa + v.piston_area_m2 * (
-            stroke_rate_mps)
+        p_rate = self._w_p * (error + self._integral_pa)
+        flow = self._compliance * p_rate + v.leakage_m5_per_ns * pressure_pa + (
+            v.piston_area_m2 * stroke_rate_mps)
         # eq. 3 inverted with sgn(x_v) = sgn(Q); |P_L| is kept below P_s for the square root
-        p_load = max(-0.999 * v.supply_pressure_pa, min(0.999 * v.supply_pressure_pa, pressure_pa))
+        p_load_limit = self._p_load_limit
+        p_load = max(-p_load_limit, min(p_load_limit, pressure_pa))
         drop = v.supply_pressure_pa - math.copysign(1.0, flow) * p_load
-        spool = flow / (v.orifice_gain * math.sqrt(drop))
+        spool = flow / (self._orifice_gain * math.sqrt(drop))
         if p.spool_lag_gain > 1.0:
             spool = spool_position_m + p.spool_lag_gain * (spool - spool_position_m)
-        limit = self.spool_limit_m
+        limit = self._limit
         if not math.isfinite(spool):  # a NaN must not reach the clamp (min/max pass it on)
             spool = 0.0
         command = max(-limit, min(limit, spool))

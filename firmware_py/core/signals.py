@@ -1,13 +1,18 @@
-"""The signals shared by the plant's sensors, the CAN link and the control loop."""
+"""The signals shared by the plant's sensors, the CAN link and the control loop.
+
+The per-cycle values (a reading, its measurements) are NamedTuples: immutable like the frozen
+parameter dataclasses, but built every cycle, and a NamedTuple costs about a quarter of a
+frozen dataclass to make (`_replace` is their `dataclasses.replace`).
+"""
 
 from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
-@dataclass(frozen=True, slots=True)
-class Measurements:
+class Measurements(NamedTuple):
     """What the ECU measures each cycle (SI units; see docs/ARCHITECTURE.md for signs)."""
 
     sprung_accel_mps2: float
@@ -23,8 +28,7 @@ class Command:
 
     spool_command_m: float
 
-@dataclass(frozen=True, slots=True)
-class SensorReading:
+class SensorReading(NamedTuple):
     """One plant step's measurements, from a paired SEAT_SENSORS_A + SEAT_SENSORS_B."""
 
     measurements: Measurements

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from firmware_py.core.errors import ConfigError, require, require_finite, require_finite_positive
 
@@ -138,9 +138,8 @@ class BoundaryLayer:
 # What the law needs to know about f
 
 
-@dataclass(frozen=True, slots=True)
-class ModelEstimate:
-    """f_es and its bound F (eq. 7) at one state [m/s^2]."""
+class ModelEstimate(NamedTuple):
+    """f_es and its bound F (eq. 7) at one state [m/s^2] (built twice a cycle: a NamedTuple)."""
 
     f_es: float
     f_bound: float
@@ -318,8 +317,7 @@ def sign(value: float) -> float:
 # The law
 
 
-@dataclass(frozen=True, slots=True)
-class Reference:
+class Reference(NamedTuple):
     """Desired seat motion x_d, x_d', x_d''."""
 
     position_m: float
@@ -327,8 +325,7 @@ class Reference:
     accel_mps2: float
 
 
-@dataclass(frozen=True, slots=True)
-class LawDiagnostics:
+class LawDiagnostics(NamedTuple):
     """What one step of the law computed (units in the module docstring)."""
 
     s: float
@@ -371,6 +368,12 @@ class SlidingModeLaw:
                 f"(eq. 20), got {self.gains.alpha_per_s!r}"
             )
         self.phi: float | None = self.layer.phi_initial
+        # per-cycle constants, once (the step runs 1000 times a second)
+        self._kind = self.layer.kind
+        self._lambda = self.gains.lambda_per_s
+        self._eta = self.gains.eta_mps2
+        self._alpha = self.gains.alpha_per_s
+        self._phi_floor = self.layer.phi_floor
 
     def reset(self, phi_initial: float | None = None) -> None:
         """Back to the initial layer (phi from eq. 20 at the next step if none is set)."""
@@ -378,10 +381,10 @@ class SlidingModeLaw:
 
     def desired_gain(self, reference: Reference, context: object) -> float:
         """k(x_d): eq. 12/13 evaluated at the desired state (x = x_d, so x_err = s = 0)."""
-        g = self.gains
-        est = self.model.estimate(reference.position_m, reference.velocity_mps, context)
-        u_es_d = equivalent_control(est.f_es, reference.accel_mps2, 0.0, g.lambda_per_s)
-        return switching_gain(est.f_bound, g.eta_mps2, self.beta_d, u_es_d)
+        f_es, f_bound = self.model.estimate(reference.position_m, reference.velocity_mps,
+                                            context)
+        u_es_d = equivalent_control(f_es, reference.accel_mps2, 0.0, self._lambda)
+        return switching_gain(f_bound, self._eta, self.beta_d, u_es_d)
 
     def step(
         self,
@@ -392,16 +395,14 @@ class SlidingModeLaw:
         context: object = None,
     ) -> tuple[float, LawDiagnostics]:
         """One control period: the actuator force U [N] and the diagnostics."""
-        g = self.gains
+        lam, alpha = self._lambda, self._alpha
         err = position_m - reference.position_m
         err_rate = velocity_mps - reference.velocity_mps
-        s = sliding_surface(err, err_rate, g.lambda_per_s)
-        est = self.model.estimate(position_m, velocity_mps, context)
-        u_es = equivalent_control(
-            est.f_es, reference.accel_mps2, err_rate, g.lambda_per_s, g.alpha_per_s, s
-        )
-        k = switching_gain(est.f_bound, g.eta_mps2, self.beta, u_es, g.alpha_per_s, s)
-        kind = self.layer.kind
+        s = sliding_surface(err, err_rate, lam)
+        f_es, f_bound = self.model.estimate(position_m, velocity_mps, context)
+        u_es = equivalent_control(f_es, reference.accel_mps2, err_rate, lam, alpha, s)
+        k = switching_gain(f_bound, self._eta, self.beta, u_es, alpha, s)
+        kind = self._kind
         k_d = 0.0
         phi_dot = 0.0
         if kind is LayerKind.SIGN:
@@ -416,13 +417,13 @@ class SlidingModeLaw:
         else:
             k_d = self.desired_gain(reference, context)
             if self.phi is None:
-                self.phi = initial_boundary_layer(k_d, g.lambda_per_s, g.alpha_per_s, self.beta_d)
+                self.phi = initial_boundary_layer(k_d, lam, alpha, self.beta_d)
             phi = self.phi
-            phi_dot = boundary_layer_rate(phi, k_d, g.lambda_per_s, g.alpha_per_s, self.beta_d)
-            k_bar = modulated_gain(
-                k, k_d, phi, g.lambda_per_s, g.alpha_per_s, self.beta, self.beta_d
-            )
+            phi_dot = boundary_layer_rate(phi, k_d, lam, alpha, self.beta_d)
+            k_bar = modulated_gain(k, k_d, phi, lam, alpha, self.beta, self.beta_d)
             switching = k_bar * sat(s / phi)
-            self.phi = max(phi + dt_s * phi_dot, self.layer.phi_floor)
+            phi_next = phi + dt_s * phi_dot
+            floor = self._phi_floor
+            self.phi = floor if floor > phi_next else phi_next  # max(), without the call
         force = (u_es - switching) / self.b_es
         return force, LawDiagnostics(s, phi, phi_dot, k, k_bar, u_es, k_d, force)
