@@ -366,6 +366,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seat-controller: {err}", file=sys.stderr)
         return err.exit_code
     finally:
+        if loop.notifier is not None:
+            loop.notifier.stopping()  # STOPPING=1: systemd sees a stop, not a hang, while we write
         stats = loop.stats()
         stats["realtime"] = {"applied": rt.applied, "refused": rt.refused}
         link.close()
