@@ -39,8 +39,10 @@ kernel_pkg=${SEAT_CI_KERNEL_PACKAGE:-linux-image-amd64}
 # a static busybox for the initramfs, cpio to pack it, and decompressors for kernels whose
 # modules are .ko.xz / .ko.zst (Debian trixie and later).
 vm_pkgs=(qemu-system-x86 "$kernel_pkg" busybox-static cpio xz-utils zstd)
-# What the tests and benches use on the host (and, through the VM's chroot, inside it).
-tool_pkgs=(can-utils rt-tests iproute2)
+# What the tests and benches use on the host (and, through the VM's chroot, inside it);
+# systemd (systemd-analyze, systemd-sysusers) and strace for the units' tests
+# (tests/test_systemd.py, test_deploy.py, test_unit_sandbox.py), even where PID 1 is not systemd.
+tool_pkgs=(can-utils rt-tests iproute2 systemd strace)
 
 want=()
 for g in "${groups[@]}"; do
