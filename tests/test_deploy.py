@@ -9,11 +9,13 @@ import os
 import re
 import shutil
 import subprocess
-import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from firmware_py import deploy
 from firmware_py.deploy import device_unit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,11 +43,25 @@ def stage(tmp_path: Path, config: str | None = None) -> Path:
     return root
 
 
-def install(root: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "firmware_py.deploy", "--root", str(root),
-                           "--bindir", BINDIR, *args],
-                          capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+@dataclass(frozen=True)
+class Ran:
+    returncode: int
+    stderr: str
+
+
+Install = Callable[..., Ran]  # (root, *args) -> Ran
+
+
+@pytest.fixture
+def install(capsys: pytest.CaptureFixture[str]) -> Install:
+    """seat-install in this process (its one error path, its logging), output captured."""
+
+    def run(root: Path, *args: str) -> Ran:
+        capsys.readouterr()
+        rc = deploy.main(["--root", str(root), "--bindir", BINDIR, *args])
+        return Ran(rc, capsys.readouterr().err)
+
+    return run
 
 
 def snapshot(root: Path) -> dict[str, tuple[object, ...]]:
@@ -81,7 +97,8 @@ def config_with(**top: str) -> str:
     return text
 
 
-def test_installs_everything_and_a_second_run_changes_nothing(tmp_path: Path) -> None:
+def test_installs_everything_and_a_second_run_changes_nothing(
+        tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path)
     first = install(root)
     assert first.returncode == 0, first.stderr
@@ -111,7 +128,7 @@ def test_installs_everything_and_a_second_run_changes_nothing(tmp_path: Path) ->
     assert body and all(re.match(r"seat-install: (unchanged|exists) ", ln) for ln in body), body
 
 
-def test_bench_adds_the_plant_its_account_and_vcan0(tmp_path: Path) -> None:
+def test_bench_adds_the_plant_its_account_and_vcan0(tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path)
     proc = install(root, "--bench")
     assert proc.returncode == 0, proc.stderr
@@ -122,7 +139,7 @@ def test_bench_adds_the_plant_its_account_and_vcan0(tmp_path: Path) -> None:
     assert "seat-plant" in passwd(root)
 
 
-def test_an_existing_config_is_never_overwritten(tmp_path: Path) -> None:
+def test_an_existing_config_is_never_overwritten(tmp_path: Path, install: Install) -> None:
     mine = config_with(bus='"socketcan:can0"') + "\n# tuned on truck 17\n"
     root = stage(tmp_path, mine)
     proc = install(root)
@@ -140,7 +157,7 @@ def _effective(root: Path, unit: str) -> str:
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="needs systemd-analyze")
-def test_the_loggers_writable_directory_follows_log_dir(tmp_path: Path) -> None:
+def test_the_loggers_writable_directory_follows_log_dir(tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path, config_with(log_dir='"/data/seat-log"'))
     proc = install(root)
     assert proc.returncode == 0, proc.stderr
@@ -178,24 +195,24 @@ BAD_CONFIGS = [
 @pytest.mark.parametrize(("field", "changes", "why"), BAD_CONFIGS,
                          ids=[f"{f}-{i}" for i, (f, _, _) in enumerate(BAD_CONFIGS)])
 def test_a_bad_config_is_refused_before_anything_is_written(
-        field: str, changes: dict[str, str], why: str, tmp_path: Path) -> None:
+        field: str, changes: dict[str, str], why: str, tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path, config_with(**changes))
-    _refused(root, field, why)
+    _refused(install, root, field, why)
 
 
 @pytest.mark.parametrize(("line", "field", "why"), [
     ("watchdog = false", "watchdog", "READY=1"),
     ('mode = "lockstep"', "mode", "realtime"),
 ])
-def test_a_loop_that_cannot_run_under_systemd_is_refused(line: str, field: str, why: str,
-                                                         tmp_path: Path) -> None:
+def test_a_loop_that_cannot_run_under_systemd_is_refused(
+        line: str, field: str, why: str, tmp_path: Path, install: Install) -> None:
     key = line.split(" = ")[0]
     text, n = re.subn(rf"^{key} = .*$", line, SHIPPED_CONFIG.read_text(), flags=re.MULTILINE)
     assert n == 1
-    _refused(stage(tmp_path, text), field, why)
+    _refused(install, stage(tmp_path, text), field, why)
 
 
-def _refused(root: Path, field: str, why: str, *args: str) -> None:
+def _refused(install: Install, root: Path, field: str, why: str, *args: str) -> None:
     before = snapshot(root)
     proc = install(root, *args)
     assert proc.returncode == 2, proc.stderr
@@ -210,16 +227,17 @@ def _refused(root: Path, field: str, why: str, *args: str) -> None:
     (["--bindir", "/home/fleet/venv/bin"], "--bindir", "/home"),
     (["--bindir", "bin"], "--bindir", "absolute"),
 ])
-def test_a_bad_bindir_is_refused(args: list[str], field: str, why: str, tmp_path: Path) -> None:
-    _refused(stage(tmp_path), field, why, *args)
+def test_a_bad_bindir_is_refused(
+        args: list[str], field: str, why: str, tmp_path: Path, install: Install) -> None:
+    _refused(install, stage(tmp_path), field, why, *args)
 
 
-def test_a_missing_root_is_refused(tmp_path: Path) -> None:
+def test_a_missing_root_is_refused(tmp_path: Path, install: Install) -> None:
     proc = install(tmp_path / "nowhere")
     assert proc.returncode == 2 and "--root" in proc.stderr and not (tmp_path / "nowhere").exists()
 
 
-def test_dry_run_changes_nothing(tmp_path: Path) -> None:
+def test_dry_run_changes_nothing(tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path)
     before = snapshot(root)
     proc = install(root, "--dry-run", "--enable")
@@ -229,7 +247,8 @@ def test_dry_run_changes_nothing(tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(shutil.which("systemctl") is None, reason="needs systemctl")
-def test_enable_links_the_units_for_boot_and_for_the_can_device(tmp_path: Path) -> None:
+def test_enable_links_the_units_for_boot_and_for_the_can_device(
+        tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path)
     proc = install(root, "--enable")
     assert proc.returncode == 0, proc.stderr
@@ -242,7 +261,7 @@ def test_enable_links_the_units_for_boot_and_for_the_can_device(tmp_path: Path) 
     assert again.returncode == 0 and "done: 0 changed" in again.stderr, again.stderr
 
 
-def test_the_units_bind_to_the_configs_can_interface(tmp_path: Path) -> None:
+def test_the_units_bind_to_the_configs_can_interface(tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path, config_with(bus='"socketcan:can1"'))
     proc = install(root)
     assert proc.returncode == 0, proc.stderr
@@ -262,15 +281,16 @@ def test_device_unit_names_as_systemd_spells_them(interface: str) -> None:
     assert device_unit(interface) == expected
 
 
-def test_an_older_unit_in_etc_that_would_shadow_the_new_one_is_refused(tmp_path: Path) -> None:
+def test_an_older_unit_in_etc_that_would_shadow_the_new_one_is_refused(
+        tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path)
     old = root / "etc/systemd/system/seat-controller.service"
     old.parent.mkdir(parents=True)
     old.write_text("[Service]\nExecStart=/usr/local/bin/seat-controller\n")
-    _refused(root, "/etc/systemd/system/seat-controller.service", "overrides")
+    _refused(install, root, "/etc/systemd/system/seat-controller.service", "overrides")
 
 
-def test_a_masked_unit_is_reported_not_refused(tmp_path: Path) -> None:
+def test_a_masked_unit_is_reported_not_refused(tmp_path: Path, install: Install) -> None:
     root = stage(tmp_path)
     mask = root / "etc/systemd/system/seat-log.service"
     mask.parent.mkdir(parents=True)
