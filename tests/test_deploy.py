@@ -5,11 +5,12 @@ and that every bad config or argument is refused in one line before anything is 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import re
 import shutil
 import subprocess
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,7 +54,7 @@ Install = Callable[..., Ran]  # (root, *args) -> Ran
 
 
 @pytest.fixture
-def install(capsys: pytest.CaptureFixture[str]) -> Install:
+def install(capsys: pytest.CaptureFixture[str]) -> Iterator[Install]:
     """seat-install in this process (its one error path, its logging), output captured."""
 
     def run(root: Path, *args: str) -> Ran:
@@ -61,7 +62,13 @@ def install(capsys: pytest.CaptureFixture[str]) -> Install:
         rc = deploy.main(["--root", str(root), "--bindir", BINDIR, *args])
         return Ran(rc, capsys.readouterr().err)
 
-    return run
+    root_logger = logging.getLogger()
+    level = root_logger.level
+    yield run
+    # leave no handler on this test's captured stderr behind (run_command installs one)
+    for handler in [h for h in root_logger.handlers if getattr(h, "_seat", False)]:
+        root_logger.removeHandler(handler)
+    root_logger.setLevel(level)
 
 
 def snapshot(root: Path) -> dict[str, tuple[object, ...]]:
