@@ -213,7 +213,7 @@ def _run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if notifier is not None:
-            notifier.stopping()
+            notifier.stopping()  # STOPPING=1: systemd sees a stop, not a hang, while we write
         figures = stats(cfg, loop, scheduler)
         figures["realtime"] = {"applied": rt.applied, "refused": rt.refused}
         link.close()
