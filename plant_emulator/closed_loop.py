@@ -8,7 +8,7 @@ This is the lockstep HIL timing, without the bus.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from firmware_py.core.safety import SafetyParams
 from firmware_py.core.signals import SensorReading
 from firmware_py.core.smc import MassBounds
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.physics.model import PlantParams
 from plant_emulator.physics.sensors import SensorParams
 from plant_emulator.scenario import PASSIVE_MODES, PlantRun, Scenario, quantize_command
 
@@ -49,7 +50,8 @@ def run_closed_loop(scenario: Scenario, kind: ControllerKind,
                     config: ControllerConfig | None = None,
                     command_delay_s: float = 0.0,
                     sensors: SensorParams | None = None,
-                    safety: SafetyParams | None = None) -> ClosedLoopResult:
+                    safety: SafetyParams | None = None, *,
+                    plant_params: PlantParams | None = None) -> ClosedLoopResult:
     """Run one controller on one scenario; returns metrics and per-period traces.
 
     command_delay_s: the bus and processing delay from the sensor sampling to the new command
@@ -57,10 +59,16 @@ def run_closed_loop(scenario: Scenario, kind: ControllerKind,
     held until then, as the real-time plant process does with a command's arrival time.
     sensors: the sensor models (default: with noise; `SensorParams.ideal()`: quantisation only).
     safety: the safety monitor's parameters (default: the firmware's).
+    plant_params: the plant (default: `plant_params_for(scenario, ...)`, the scenario's truck);
+        a study passes the truck with its parameter errors. Its `is_actuator_bypassed` is
+        overridden by the controller (the passive seat is the bypassed one).
     """
     config = config or controller_config(kind, scenario)
     app = ControllerApp(config, safety, period_s=CONTROL_PERIOD_S)
-    plant_run = PlantRun(scenario, is_bypassed=app.controller.is_bypassed, sensors=sensors)
+    is_bypassed = app.controller.is_bypassed
+    if plant_params is not None and plant_params.is_actuator_bypassed != is_bypassed:
+        plant_params = replace(plant_params, is_actuator_bypassed=is_bypassed)
+    plant_run = PlantRun(scenario, is_bypassed=is_bypassed, sensors=sensors, params=plant_params)
     n = scenario.steps
     s = np.full(n, np.nan)
     phi = np.full(n, np.nan)

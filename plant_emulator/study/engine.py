@@ -1,0 +1,248 @@
+"""The study engine: runs on Dask distributed, results streamed into the run dataset.
+
+    with Engine(workers=2) as engine:                 # an embedded LocalCluster
+        for spec, row in engine.stream(specs, dataset, total=len(specs)):
+            ...
+
+* Where: `Engine(workers=N)` starts a `LocalCluster` of N worker processes with one thread
+  each (the plant's step is compiled, single-threaded code: processes, not threads, scale
+  it); `Engine(scheduler="tcp://HOST:8786")` uses an existing cluster, whose workers need only
+  this package installed (`execute_run` and the specs are pickled by reference).
+* Streaming: at most `window` runs are in flight (submitted, not yet back); each finished run is
+  added to the dataset at once (a Parquet part every few seconds) and handed to the caller. A
+  run already finished in the dataset is handed over without running (resume; a tuning trial
+  that repeats a configuration). The window keeps a 10^5-run study's memory and the
+  scheduler's task table small, and makes Ctrl-C cheap.
+* Faults: a worker that dies mid-run loses only the runs it held; the scheduler runs them again
+  on another worker (or on the one its nanny restarts), up to
+  `distributed.scheduler.allowed-failures` times (3) before the run is recorded "lost". A run
+  that raises or diverges comes back as a "failed" row (`runs.execute_run`). Ctrl-C or SIGTERM
+  (`run_command` turns both into exceptions here): the in-flight runs are cancelled, finished
+  rows are written, the client and the LocalCluster (its nanny and worker processes) are
+  closed, and the exception goes on to the command's one error path.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Iterable, Iterator
+from typing import Any
+
+from firmware_py import __version__
+from firmware_py.core.errors import UnavailableError, UsageError
+from plant_emulator.study.dataset import RunDataset
+from plant_emulator.study.runs import ENGINE_VERSION, RunSpec, execute_run, failed_row
+
+log = logging.getLogger("seat.study")
+
+
+def worker_identity() -> tuple[str, int]:
+    """What a worker runs (the cluster check: every worker has this package, same version)."""
+    return __version__, ENGINE_VERSION
+
+
+def warm_up() -> None:
+    """Load the plant's compiled kernels (numba cache) and the firmware's objects once per
+    worker process, so a worker's first run costs what the others cost."""
+    from firmware_py.core.controllers import ControllerKind
+    from plant_emulator.closed_loop import run_closed_loop
+    from plant_emulator.scenario import Scenario
+
+    run_closed_loop(Scenario(road="flat", duration_s=0.05), ControllerKind.SMC_QFT)
+
+
+def _dask() -> Any:
+    try:
+        import distributed
+    except ImportError as err:
+        raise UsageError("studies need Dask: pip install 'active-truck-seat[study]'") from err
+    return distributed
+
+
+class Engine:
+    """Dask client (and, by default, the LocalCluster it owns); see the module docstring.
+
+    workers: local worker processes (default: the machine's cores); ignored with `scheduler`.
+    window: runs in flight at most (default: 4 per worker thread, at least 8).
+    """
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, *,
+                 window: int | None = None, progress: bool = True,
+                 warm: bool = True) -> None:
+        if workers is not None and workers < 1:
+            raise UsageError(f"--workers: must be >= 1, got {workers}")
+        self.scheduler = scheduler
+        self.workers = workers or os.cpu_count() or 1
+        self._window = window
+        self.progress = progress
+        self.warm = warm
+        self.client: Any = None
+        self.cluster: Any = None
+
+    # --- lifetime -----------------------------------------------------------------------------
+    def __enter__(self) -> Engine:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Start the LocalCluster or connect to the scheduler, and check the workers.
+
+        Raises:
+            UnavailableError: the scheduler cannot be reached, or its workers lack this
+                package (or run another version of it).
+        """
+        distributed = _dask()
+        for name in ("distributed", "tornado", "bokeh"):
+            if log.getEffectiveLevel() > logging.DEBUG:
+                logging.getLogger(name).setLevel(logging.ERROR)
+        try:
+            if self.scheduler is None:
+                self.cluster = distributed.LocalCluster(
+                    n_workers=self.workers, threads_per_worker=1, processes=True,
+                    dashboard_address=None, silence_logs=logging.ERROR)
+                self.client = distributed.Client(self.cluster)
+            else:
+                self.client = distributed.Client(self.scheduler, timeout="10s")
+        except (OSError, TimeoutError) as err:
+            self.close()
+            where = f"--scheduler {self.scheduler}" if self.scheduler else "local cluster"
+            raise UnavailableError(f"{where}: cannot start or reach it ({err})") from err
+        try:
+            found = self.client.run(worker_identity)
+        except Exception as err:  # noqa: BLE001 - a worker without the package fails to unpickle
+            self.close()
+            raise UnavailableError(
+                f"--scheduler {self.scheduler}: its workers cannot run this package's "
+                f"functions ({type(err).__name__}: {err}); install active-truck-seat[study] "
+                "on every worker") from err
+        mine = worker_identity()
+        other = {addr: tuple(v) for addr, v in found.items() if tuple(v) != mine}
+        if other:
+            self.close()
+            raise UnavailableError(f"--scheduler {self.scheduler}: workers run another version "
+                                   f"of this package: {other} (here: {mine})")
+        if self.warm:
+            self.client.run(warm_up)
+        log.debug("study engine: %s, %d worker threads", self.client, self.threads)
+
+    def close(self) -> None:
+        """Close the client and, if this engine started it, the LocalCluster with its
+        processes. Safe to call twice."""
+        client, cluster = self.client, self.cluster
+        self.client = self.cluster = None
+        try:
+            if client is not None:
+                client.close(timeout=10)
+        finally:
+            if cluster is not None:
+                cluster.close(timeout=20)
+
+    @property
+    def threads(self) -> int:
+        return sum(self.client.nthreads().values()) if self.client is not None else 0
+
+    @property
+    def window(self) -> int:
+        return self._window or max(8, 4 * self.threads)
+
+    # --- runs ---------------------------------------------------------------------------------
+    def stream(self, specs: Iterable[RunSpec], dataset: RunDataset | None = None, *,
+               total: int | None = None, desc: str = "runs"
+               ) -> Iterator[tuple[RunSpec, dict[str, Any]]]:
+        """Yield (spec, row) for every spec, in the order the runs finish; runs already
+        finished in `dataset` first and without running. `specs` is read lazily, as the
+        window has room (a tuning study asks its next trial only then). Duplicates run once.
+
+        Raises:
+            KeyboardInterrupt, Terminated: passed on after the in-flight runs are cancelled
+                and the finished rows written.
+        """
+        from tqdm import tqdm
+
+        distributed = _dask()
+        client = self.client
+        if client is None:
+            raise RuntimeError("Engine.stream before open()")
+        bar = tqdm(total=total, desc=desc, unit="run", disable=not self.progress,
+                   mininterval=0.5, dynamic_ncols=True)
+        source = iter(specs)
+        waiting: dict[str, list[RunSpec]] = {}
+        futures: dict[Any, str] = {}
+        done = distributed.as_completed(with_results=True, raise_errors=False)
+        failed = 0
+        try:
+            exhausted = False
+            while True:
+                window = self.window
+                while not exhausted and len(futures) < window:
+                    spec = next(source, None)
+                    if spec is None:
+                        exhausted = True
+                        break
+                    run_id = spec.run_id
+                    if dataset is not None and dataset.is_finished(run_id):
+                        bar.update(1)
+                        yield spec, dataset.rows[run_id]
+                        continue
+                    if run_id in waiting:
+                        waiting[run_id].append(spec)
+                        continue
+                    waiting[run_id] = [spec]
+                    future = client.submit(execute_run, spec, key=f"seat-run-{run_id}",
+                                           pure=False)
+                    futures[future] = run_id
+                    done.add(future)
+                if not futures:
+                    break
+                future, result = next(done)
+                run_id = futures.pop(future)
+                specs_of_run = waiting.pop(run_id)
+                if future.status == "error":  # the scheduler gave up on it (KilledWorker)
+                    row = failed_row(specs_of_run[0], "lost",
+                                     f"{type(result).__name__}: {result}")
+                else:
+                    row = result
+                future.release()
+                if row["status"] != "ok":
+                    failed += 1
+                    bar.set_postfix(failed=failed, refresh=False)
+                    log.debug("run %s %s: %s", run_id, row["status"], row["error"])
+                if dataset is not None:
+                    dataset.add(row)
+                for spec in specs_of_run:
+                    bar.update(1)
+                    yield spec, row
+        finally:
+            bar.close()
+            if futures:
+                client.cancel(list(futures), force=True)
+            if dataset is not None:
+                dataset.flush()
+
+    def run(self, specs: list[RunSpec], dataset: RunDataset | None = None, *,
+            desc: str = "runs") -> dict[str, dict[str, Any]]:
+        """Every spec's row, by run_id (the whole list; `stream` for one at a time)."""
+        return {spec.run_id: row
+                for spec, row in self.stream(specs, dataset, total=len(specs), desc=desc)}
+
+
+def scheduler_overhead(engine: Engine, tasks: int = 2000) -> dict[str, float]:
+    """The scheduler's cost per task, measured with tasks that do nothing: wall time per task
+    with all worker threads busy, through the same submit/as_completed path the studies use."""
+    distributed = _dask()
+    client = engine.client
+    started = time.perf_counter()
+    futures = [client.submit(worker_identity, key=f"seat-noop-{i}", pure=False)
+               for i in range(tasks)]
+    for _ in distributed.as_completed(futures):
+        pass
+    wall = time.perf_counter() - started
+    client.cancel(futures)
+    return {"tasks": tasks, "wall_s": wall, "per_task_s": wall / tasks,
+            "per_task_per_thread_s": wall * max(engine.threads, 1) / tasks,
+            "threads": float(engine.threads)}
