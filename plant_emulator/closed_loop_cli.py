@@ -1,17 +1,23 @@
-"""seat-sim run and seat-sim sweep: the closed loop in one process, one run or a grid."""
+"""seat-sim run and seat-sim sweep: the closed loop in one process; a set of runs on Dask."""
 
 from __future__ import annotations
 
 import argparse
-import csv
-import itertools
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from firmware_py.core.controllers import ControllerKind
-from plant_emulator.scenario import Scenario, add_scenario_arguments, scenario_from_args
+from firmware_py.core.errors import ConfigError, UsageError
+from firmware_py.runtime.command import prepare_output_dir
+from plant_emulator.scenario import add_scenario_arguments, scenario_from_args
+from plant_emulator.study.cli import (
+    add_engine_arguments,
+    add_run_arguments,
+    config_tables,
+    engine_from_args,
+    plant_values,
+)
+from plant_emulator.study.sets import ScenarioSet, grid_set, load_set
 
 KINDS = [k.value for k in ControllerKind]
 
@@ -36,19 +42,30 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     run.set_defaults(func=_cmd_run)
 
     sweep = sub.add_parser(
-        "sweep", help="a grid of runs on all cores: CSV and a summary figure",
-        description="Run every combination of controllers, road classes, speeds and driver "
-        "masses in parallel (one process per core) and write sweep.csv and sweep.png.",
+        "sweep", help="every controller over a scenario set (a grid or a Monte Carlo set) on Dask",
+        description="Run every controller over every scenario of a set, on an embedded Dask "
+        "LocalCluster (--workers) or an existing cluster (--scheduler), and write the run "
+        "dataset (runs/, Parquet, one row per run as it finishes), sweep.csv, summary.json and "
+        "sweep.png into --out. Without --set, the grid of --road-classes x --speeds x --masses. "
+        "Run it again on the same --out to resume: finished runs are not repeated. "
+        "See docs/STUDIES.md.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     sweep.add_argument("--out", type=Path, required=True)
+    sweep.add_argument("--set", dest="scenario_set", default=None, metavar="TOML|NAME",
+                       help="a scenario set (a TOML file, or a shipped set's name: "
+                       "robustness, tuning); replaces the grid flags below")
     sweep.add_argument("--controllers", default="passive,skyhook,smc_qft")
-    sweep.add_argument("--road-classes", default="B,C,D")
-    sweep.add_argument("--speeds", default="60,90", help="km/h")
-    sweep.add_argument("--masses", default="50,75,100", help="kg")
-    sweep.add_argument("--duration", type=float, default=20.0)
-    sweep.add_argument("--seed", type=int, default=1)
-    sweep.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
-    _delay_argument(sweep)
+    g = sweep.add_argument_group("the grid (without --set)")
+    g.add_argument("--road-classes", default=None, help="default: B,C,D")
+    g.add_argument("--speeds", default=None, help="km/h; default: 60,90")
+    g.add_argument("--masses", default=None, help="kg; default: 50,75,100")
+    g.add_argument("--duration", type=float, default=None, help="s; default: 20")
+    g.add_argument("--seed", type=int, default=None,
+                   help="road and sensor-noise seed of every grid run; default: 1")
+    g.add_argument("--command-delay-us", type=float, default=None,
+                   help="sensor sampling -> new command at the valve; default: 0")
+    add_run_arguments(sweep)
+    add_engine_arguments(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
 
@@ -72,88 +89,53 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _one(job: tuple[str, str, float, float, float, int, float]) -> dict[str, object]:
-    from plant_emulator.closed_loop import run_closed_loop
+_GRID_DEFAULTS = {"road_classes": "B,C,D", "speeds": "60,90", "masses": "50,75,100",
+                  "duration": 20.0, "seed": 1, "command_delay_us": 0.0}
 
-    kind, road_class, speed, mass, duration, seed, delay_us = job
-    scenario = Scenario(road="iso", road_class=road_class, speed_kmh=speed,
-                        duration_s=duration, driver_mass_kg=mass, seed=seed)
-    m = run_closed_loop(scenario, ControllerKind(kind), command_delay_s=delay_us * 1e-6).metrics
-    return {"controller": kind, "road_class": road_class, "speed_kmh": speed,
-            "driver_mass_kg": mass, **m}
+
+def _sweep_set(args: argparse.Namespace) -> ScenarioSet:
+    """The --set, or the grid its flags describe (the sweep before sets: same scenarios)."""
+    given = [k for k in _GRID_DEFAULTS if getattr(args, k) is not None]
+    if args.scenario_set is not None:
+        if given:
+            raise UsageError(f"--{given[0].replace('_', '-')}: a grid flag; the grid comes "
+                             f"from --set {args.scenario_set} (leave the flag out)")
+        return load_set(args.scenario_set)
+    g = {k: getattr(args, k) if getattr(args, k) is not None else v
+         for k, v in _GRID_DEFAULTS.items()}
+
+    def numbers(option: str, text: str) -> list[float]:
+        try:
+            return [float(v) for v in text.split(",")]
+        except ValueError:
+            raise UsageError(f"--{option}: comma-separated numbers, got {text!r}") from None
+
+    try:
+        return grid_set(
+            "grid", seed=0,
+            road_class=[c.strip().upper() for c in g["road_classes"].split(",")],
+            speed_kmh=numbers("speeds", g["speeds"]),
+            driver_mass_kg=numbers("masses", g["masses"]),
+            duration_s=[float(g["duration"])], scenario_seed=[int(g["seed"])],
+            command_delay_s=[float(g["command_delay_us"]) * 1e-6])
+    except ConfigError as err:
+        raise UsageError(f"sweep grid: {err}") from None
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+    from plant_emulator.study.sweep import run_sweep
 
     controllers = [c.strip() for c in args.controllers.split(",")]
     for c in controllers:
         if c not in KINDS:
-            raise SystemExit(f"seat-sim sweep: --controllers: {c!r} is not one of {KINDS}")
-    jobs = list(itertools.product(
-        controllers, [c.strip().upper() for c in args.road_classes.split(",")],
-        [float(v) for v in args.speeds.split(",")], [float(v) for v in args.masses.split(",")],
-        [args.duration], [args.seed], [args.command_delay_us]))
-    rows = []
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(_one, job) for job in jobs]
-        for fut in tqdm(as_completed(futures), total=len(futures), desc="sweep", unit="run"):
-            rows.append(fut.result())
-    rows.sort(key=lambda r: (r["road_class"], r["speed_kmh"], r["driver_mass_kg"],
-                             controllers.index(r["controller"])))
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "sweep.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    _sweep_figure(rows, controllers, args.out / "sweep.png")
-    print(_sweep_table(rows, controllers))
-    print(f"wrote {args.out}/sweep.csv and sweep.png ({len(rows)} runs)")
+            raise UsageError(f"--controllers: {c!r} is not one of {KINDS}")
+    scenario_set = _sweep_set(args)
+    tables = config_tables(args.config)
+    plant = plant_values(args.plant)
+    prepare_output_dir(args.out, "--out")
+    with engine_from_args(args) as engine:
+        table = run_sweep(engine, scenario_set, controllers, args.out, tables, plant)
+    print(table)
+    print(f"wrote {args.out}/runs/, sweep.csv, summary.json and sweep.png "
+          f"({len(scenario_set) * len(controllers)} runs)")
     return 0
-
-
-def _sweep_table(rows: list[dict], controllers: list[str]) -> str:
-    head = "| class | km/h | kg | " + " | ".join(f"{c} SEAT % (a_w)" for c in controllers) + \
-        " | end-stop hits |"
-    lines = [head, "|---" * (4 + len(controllers)) + "|"]
-    keyed = {(r["road_class"], r["speed_kmh"], r["driver_mass_kg"], r["controller"]): r
-             for r in rows}
-    for rc, sp, ms in sorted({(r["road_class"], r["speed_kmh"], r["driver_mass_kg"])
-                              for r in rows}):
-        cells = []
-        hits = []
-        for c in controllers:
-            r = keyed[(rc, sp, ms, c)]
-            cells.append(f"{r['seat_percent']:.1f} ({r['seat_aw_mps2']:.3f})")
-            hits.append(str(r["endstop_hits"]))
-        lines.append(f"| {rc} | {sp:g} | {ms:g} | " + " | ".join(cells) + " | "
-                     + "/".join(hits) + " |")
-    return "\n".join(lines)
-
-
-def _sweep_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    cases = sorted({(r["road_class"], r["speed_kmh"], r["driver_mass_kg"]) for r in rows})
-    keyed = {(r["road_class"], r["speed_kmh"], r["driver_mass_kg"], r["controller"]): r
-             for r in rows}
-    x = np.arange(len(cases))
-    width = 0.8 / len(controllers)
-    fig, ax = plt.subplots(figsize=(max(8, len(cases) * 0.6), 4.5))
-    for i, c in enumerate(controllers):
-        ax.bar(x + i * width, [keyed[(*case, c)]["seat_percent"] for case in cases], width,
-               label=c)
-    ax.axhline(36.2, color="k", ls="--", lw=0.8, label="best active seat, field (36.2 %)")
-    ax.set_xticks(x + 0.4 - width / 2)
-    ax.set_xticklabels([f"{a}\n{b:g}\n{m:g}" for a, b, m in cases], fontsize=7)
-    ax.set_xlabel("ISO 8608 class / km/h / driver kg")
-    ax.set_ylabel("SEAT % (Wk a_w seat / floor)")
-    ax.legend(fontsize=8)
-    ax.grid(True, axis="y", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

@@ -24,33 +24,32 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
 import time
 from collections.abc import Iterable, Iterator
 from typing import Any
 
-from firmware_py import __version__
 from firmware_py.core.errors import UnavailableError, UsageError
+from firmware_py.runtime.command import threading_is_main
 from plant_emulator.study.dataset import RunDataset
-from plant_emulator.study.runs import ENGINE_VERSION, RunSpec, execute_run, failed_row
+from plant_emulator.study.runs import RunSpec, execute_run, failed_row
 
 log = logging.getLogger("seat.study")
 
 
-def worker_identity() -> tuple[str, int]:
-    """What a worker runs (the cluster check: every worker has this package, same version)."""
-    return __version__, ENGINE_VERSION
-
-
-def warm_up() -> None:
-    """Load the plant's compiled kernels (numba cache) and the firmware's objects once per
-    worker process, so a worker's first run costs what the others cost."""
-    from firmware_py.core.controllers import ControllerKind
-    from plant_emulator.closed_loop import run_closed_loop
-    from plant_emulator.scenario import Scenario
-
-    run_closed_loop(Scenario(road="flat", duration_s=0.05), ControllerKind.SMC_QFT)
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    if not threading_is_main():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _dask() -> Any:
@@ -69,17 +68,17 @@ class Engine:
     """
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None, *,
-                 window: int | None = None, progress: bool = True,
-                 warm: bool = True) -> None:
+                 window: int | None = None, progress: bool = True) -> None:
         if workers is not None and workers < 1:
             raise UsageError(f"--workers: must be >= 1, got {workers}")
         self.scheduler = scheduler
         self.workers = workers or os.cpu_count() or 1
         self._window = window
         self.progress = progress
-        self.warm = warm
         self.client: Any = None
         self.cluster: Any = None
+        # the last stream's counts: runs run here, rows reused from the dataset, not ok
+        self.counts = {"ran": 0, "reused": 0, "not_ok": 0}
 
     # --- lifetime -----------------------------------------------------------------------------
     def __enter__(self) -> Engine:
@@ -100,11 +99,16 @@ class Engine:
         for name in ("distributed", "tornado", "bokeh"):
             if log.getEffectiveLevel() > logging.DEBUG:
                 logging.getLogger(name).setLevel(logging.ERROR)
+        from plant_emulator.study.worker import StudyWorker, worker_identity
+
         try:
             if self.scheduler is None:
-                self.cluster = distributed.LocalCluster(
-                    n_workers=self.workers, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.ERROR)
+                # the workers start with SIGINT ignored (a spawned Python keeps an ignored
+                # SIGINT ignored): a terminal's Ctrl-C is this process's to handle
+                with _interrupts_ignored():
+                    self.cluster = distributed.LocalCluster(
+                        n_workers=self.workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None, silence_logs=logging.CRITICAL)
                 self.client = distributed.Client(self.cluster)
             else:
                 self.client = distributed.Client(self.scheduler, timeout="10s")
@@ -126,8 +130,8 @@ class Engine:
             self.close()
             raise UnavailableError(f"--scheduler {self.scheduler}: workers run another version "
                                    f"of this package: {other} (here: {mine})")
-        if self.warm:
-            self.client.run(warm_up)
+        # on every worker, also those started later (a nanny's restart, a cluster that grows)
+        self.client.register_plugin(StudyWorker(is_local=self.cluster is not None))
         log.debug("study engine: %s, %d worker threads", self.client, self.threads)
 
     def close(self) -> None:
@@ -175,6 +179,7 @@ class Engine:
         futures: dict[Any, str] = {}
         done = distributed.as_completed(with_results=True, raise_errors=False)
         failed = 0
+        counts = self.counts = {"ran": 0, "reused": 0, "not_ok": 0}
         try:
             exhausted = False
             while True:
@@ -186,6 +191,7 @@ class Engine:
                         break
                     run_id = spec.run_id
                     if dataset is not None and dataset.is_finished(run_id):
+                        counts["reused"] += 1
                         bar.update(1)
                         yield spec, dataset.rows[run_id]
                         continue
@@ -208,7 +214,9 @@ class Engine:
                 else:
                     row = result
                 future.release()
+                counts["ran"] += 1
                 if row["status"] != "ok":
+                    counts["not_ok"] += 1
                     failed += 1
                     bar.set_postfix(failed=failed, refresh=False)
                     log.debug("run %s %s: %s", run_id, row["status"], row["error"])
@@ -223,6 +231,8 @@ class Engine:
                 client.cancel(list(futures), force=True)
             if dataset is not None:
                 dataset.flush()
+            log.debug("%s: ran %d, reused %d from the dataset, %d not ok", desc,
+                      counts["ran"], counts["reused"], counts["not_ok"])
 
     def run(self, specs: list[RunSpec], dataset: RunDataset | None = None, *,
             desc: str = "runs") -> dict[str, dict[str, Any]]:
@@ -237,6 +247,8 @@ def scheduler_overhead(engine: Engine, tasks: int = 2000) -> dict[str, float]:
     distributed = _dask()
     client = engine.client
     started = time.perf_counter()
+    from plant_emulator.study.worker import worker_identity
+
     futures = [client.submit(worker_identity, key=f"seat-noop-{i}", pure=False)
                for i in range(tasks)]
     for _ in distributed.as_completed(futures):

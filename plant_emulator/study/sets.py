@@ -129,10 +129,10 @@ DEFAULTS: dict[str, Any] = {
 }
 _TOP = {"name", "description", "seed", "runs", "vehicle", "plant_error", *FIELDS}
 MAX_PLANT_ERROR = 0.5  # a relative error of more than +-50 % is another vehicle, not an error
-# fields of the plant that a set may put an error on: every physical parameter of the truck and
-# the hydraulics except the seat mass (that is the driver's, `driver_mass_kg`) and the spool
-# model's name
-PLANT_ERROR_FIELDS = tuple(
+# the plant's fields a set may put an error on (and `--plant` may set): every physical
+# parameter of the truck and the hydraulics except the seat mass (that is the driver's,
+# `driver_mass_kg`) and the spool model's name
+PLANT_FIELDS = tuple(
     [f"truck.{f.name}" for f in dataclasses.fields(TruckParams) if f.name != "seat_mass_kg"]
     + [f"hydraulics.{f.name}" for f in dataclasses.fields(HydraulicParams)
        if f.type in ("float", float)])
@@ -356,9 +356,9 @@ def parse_set(data: dict[str, Any], source: str = "") -> ScenarioSet:
     if not isinstance(errors, dict):
         raise ConfigError(f"[plant_error]: must be a table, got {errors!r}")
     for key, value in errors.items():
-        if key not in PLANT_ERROR_FIELDS:
+        if key not in PLANT_FIELDS:
             raise ConfigError(f"[plant_error] {key}: unknown field; known: "
-                              f"{', '.join(PLANT_ERROR_FIELDS)}")
+                              f"{', '.join(PLANT_FIELDS)}")
         require(is_finite_number(value) and 0.0 <= value <= MAX_PLANT_ERROR,
                 f"[plant_error] {key}", f"a relative half-width in [0, {MAX_PLANT_ERROR}]",
                 value)
