@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from firmware_py.core.controllers import ControllerKind
 from firmware_py.core.errors import ConfigError, UsageError
@@ -89,7 +90,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-_GRID_DEFAULTS = {"road_classes": "B,C,D", "speeds": "60,90", "masses": "50,75,100",
+_GRID_DEFAULTS: dict[str, Any] = {"road_classes": "B,C,D", "speeds": "60,90", "masses": "50,75,100",
                   "duration": 20.0, "seed": 1, "command_delay_us": 0.0}
 
 

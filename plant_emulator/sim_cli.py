@@ -1,4 +1,4 @@
-"""seat-sim: offline simulations (the paper's case; closed-loop runs and sweeps)."""
+"""seat-sim: offline simulations (the paper's case; closed-loop runs, sweeps and tuning)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from pathlib import Path
 
 from firmware_py.runtime.command import CommandParser, add_common_options, run_command
 from plant_emulator import closed_loop_cli
+from plant_emulator.study.cli import add_tune_command
 
 
 def _add_paper(sub: argparse._SubParsersAction) -> None:
@@ -81,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_paper(sub)
     closed_loop_cli.add_commands(sub)
+    add_tune_command(sub)
     for subparser in sub.choices.values():
         add_common_options(subparser, is_subcommand=True)
     return parser

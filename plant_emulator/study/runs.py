@@ -99,7 +99,7 @@ class RunSpec:
         """The scenario's truck, with the set values (the passive seat's damper) and then the
         draw's relative errors applied."""
         params = plant_params_for(self.scenario(), is_bypassed)
-        parts = {"truck": params.truck, "hydraulics": params.hydraulics}
+        parts: dict[str, Any] = {"truck": params.truck, "hydraulics": params.hydraulics}
         for field, value in self.plant_values:
             part, name = field.split(".", 1)
             parts[part] = dataclasses.replace(parts[part], **{name: value})

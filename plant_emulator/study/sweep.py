@@ -54,16 +54,17 @@ def run_sweep(engine: Engine, scenario_set: ScenarioSet, controllers: list[str],
     # scenario index and set name are what its CSV should show
     ordered = [{**rows[s.run_id], **provenance(s)} for s in specs]
     write_atomic(out / "sweep.csv", _csv(ordered))
-    summary = {"set": scenario_set.describe(), "controllers": {
-        c: stats([r for r in ordered if r["controller"] == c]) for c in controllers},
-        "dataset": "runs/ (Parquet parts: pyarrow.dataset.dataset('runs'))"}
+    by_controller = {c: stats([r for r in ordered if r["controller"] == c])
+                     for c in controllers}
+    summary = {"set": scenario_set.describe(), "controllers": by_controller,
+               "dataset": "runs/ (Parquet parts: pyarrow.dataset.dataset('runs'))"}
     write_atomic(out / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n")
     grid = list(scenario_set.grid)
     if scenario_set.runs == 1 and grid:
         table = grid_table(ordered, controllers, grid)
         grid_figure(ordered, controllers, grid, out / "sweep.png")
     else:
-        table = stats_table(summary["controllers"])
+        table = stats_table(by_controller)
         from plant_emulator.study.report import histogram
 
         histogram({c: [r for r in ordered if r["controller"] == c] for c in controllers},
