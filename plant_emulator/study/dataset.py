@@ -40,7 +40,7 @@ class RunDataset:
     oldest waiting row; `flush()` writes what waits (a study calls it when it ends, however).
     """
 
-    def __init__(self, directory: Path, flush_rows: int = 200, flush_s: float = 2.0) -> None:
+    def __init__(self, directory: Path, flush_rows: int = 200, flush_s: float = 1.0) -> None:
         self.directory = Path(directory)
         self.flush_rows = flush_rows
         self.flush_s = flush_s
@@ -107,6 +107,21 @@ class RunDataset:
             raise UsageError(f"run dataset {self.directory}: cannot write "
                              f"({err.strerror or err})") from err
         self._pending = []
+
+    def compact(self, min_parts: int = 20) -> None:
+        """Rewrite the directory as one part when it holds at least `min_parts` (a long study
+        writes one a second or so; readers prefer few files). The new part is written before
+        the old ones are removed: a crash in between leaves duplicates, which are read once."""
+        self.flush()
+        old = sorted(self.directory.glob("part-*.parquet"))
+        if len(old) < min_parts:
+            return
+        self._pending = list(self.rows.values())
+        self.flush()
+        newest = sorted(self.directory.glob("part-*.parquet"))[-1]
+        for path in old:
+            if path != newest:
+                path.unlink()
 
     def table(self, run_ids: Iterable[str] | None = None) -> Any:
         """The rows (all, or those of `run_ids` in their order) as one pyarrow Table."""

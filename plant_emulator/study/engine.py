@@ -82,7 +82,8 @@ class Engine:
 
     # --- lifetime -----------------------------------------------------------------------------
     def __enter__(self) -> Engine:
-        self.open()
+        # opened at the first run that needs a worker: a resumed study whose runs are all in
+        # its dataset starts no cluster
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -108,7 +109,7 @@ class Engine:
                 with _interrupts_ignored():
                     self.cluster = distributed.LocalCluster(
                         n_workers=self.workers, threads_per_worker=1, processes=True,
-                        dashboard_address=None, silence_logs=logging.CRITICAL)
+                        dashboard_address=":0", silence_logs=logging.CRITICAL)
                 self.client = distributed.Client(self.cluster)
             else:
                 self.client = distributed.Client(self.scheduler, timeout="10s")
@@ -169,15 +170,12 @@ class Engine:
         from tqdm import tqdm
 
         distributed = _dask()
-        client = self.client
-        if client is None:
-            raise RuntimeError("Engine.stream before open()")
         bar = tqdm(total=total, desc=desc, unit="run", disable=not self.progress,
                    mininterval=0.5, dynamic_ncols=True)
         source = iter(specs)
         waiting: dict[str, list[RunSpec]] = {}
         futures: dict[Any, str] = {}
-        done = distributed.as_completed(with_results=True, raise_errors=False)
+        done: Any = None  # as_completed needs a client: made at the first submit
         failed = 0
         counts = self.counts = {"ran": 0, "reused": 0, "not_ok": 0}
         try:
@@ -199,7 +197,11 @@ class Engine:
                         waiting[run_id].append(spec)
                         continue
                     waiting[run_id] = [spec]
-                    future = client.submit(execute_run, spec, key=f"seat-run-{run_id}",
+                    if self.client is None:
+                        self.open()
+                    if done is None:
+                        done = distributed.as_completed(with_results=True, raise_errors=False)
+                    future = self.client.submit(execute_run, spec, key=f"seat-run-{run_id}",
                                            pure=False)
                     futures[future] = run_id
                     done.add(future)
@@ -228,9 +230,9 @@ class Engine:
         finally:
             bar.close()
             if futures:
-                client.cancel(list(futures), force=True)
+                self.client.cancel(list(futures), force=True)
             if dataset is not None:
-                dataset.flush()
+                dataset.compact()
             log.debug("%s: ran %d, reused %d from the dataset, %d not ok", desc,
                       counts["ran"], counts["reused"], counts["not_ok"])
 
@@ -245,6 +247,8 @@ def scheduler_overhead(engine: Engine, tasks: int = 2000) -> dict[str, float]:
     """The scheduler's cost per task, measured with tasks that do nothing: wall time per task
     with all worker threads busy, through the same submit/as_completed path the studies use."""
     distributed = _dask()
+    if engine.client is None:
+        engine.open()
     client = engine.client
     started = time.perf_counter()
     from plant_emulator.study.worker import worker_identity

@@ -181,9 +181,30 @@ def _check_name(kind: str, name: str) -> None:
         require(name[len("plant."):] in PLANT_FIELDS, f"[{kind}] {name}",
                 f"a plant field (plant.{PLANT_FIELDS[0]}, ...)", name)
         return
-    table = name.split(".", 1)[0]
-    require("." in name and table in _TABLES, f"[{kind}] {name}",
+    table, _, field = name.partition(".")
+    require(table in _TABLES, f"[{kind}] {name}",
             f"TABLE.FIELD of the seat-controller TOML, TABLE one of {_TABLES}", name)
+    known = _table_fields(table)
+    require(field in known, f"[{kind}] {name}", f"a field of [{table}]: {', '.join(known)}",
+            field)
+
+
+def _table_fields(table: str) -> list[str]:
+    """The fields the firmware's loader knows in `table` (firmware_py/runtime/config.py)."""
+    import dataclasses
+
+    from firmware_py.core.controllers import IsolationReference, SeatForceModel
+    from firmware_py.core.estimator import EstimatorParams
+    from firmware_py.core.force_loop import ForceLoopParams, ValveModel
+    from firmware_py.core.safety import SafetyParams
+    from firmware_py.core.smc import MassBounds, SlidingGains
+
+    if table == "controller":
+        return ["phi_initial", "skyhook_ns_per_m"]
+    cls = {"gains": SlidingGains, "reference": IsolationReference, "seat_model": SeatForceModel,
+           "force_loop": ForceLoopParams, "estimator": EstimatorParams, "masses": MassBounds,
+           "valve": ValveModel, "safety": SafetyParams}[table]
+    return [f.name for f in dataclasses.fields(cls) if f.name != "masses"]
 
 
 def space_for(kind: str, overrides: dict[str, Any] | None = None) -> SearchSpace:
