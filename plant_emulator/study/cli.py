@@ -100,7 +100,7 @@ def _check_plant(values: tuple[tuple[str, float], ...]) -> None:
         try:
             parts[part] = dataclasses.replace(parts[part], **{name: value})
         except ConfigError as err:
-            raise UsageError(f"--plant {err}") from None
+            raise UsageError(f"--plant {part}.{err}") from None
 
 
 # --- seat-sim tune ------------------------------------------------------------------------------
