@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import signal
 import time
@@ -77,6 +78,7 @@ class Engine:
         self.progress = progress
         self.client: Any = None
         self.cluster: Any = None
+        self._threads, self._threads_at = 0, -math.inf
         # the last stream's counts: runs run here, rows reused from the dataset, not ok
         self.counts = {"ran": 0, "reused": 0, "not_ok": 0}
 
@@ -133,6 +135,7 @@ class Engine:
                                    f"of this package: {other} (here: {mine})")
         # on every worker, also those started later (a nanny's restart, a cluster that grows)
         self.client.register_plugin(StudyWorker(is_local=self.cluster is not None))
+        self._threads_at = -math.inf  # the window follows the workers found
         log.debug("study engine: %s, %d worker threads", self.client, self.threads)
 
     def close(self) -> None:
@@ -153,7 +156,14 @@ class Engine:
 
     @property
     def window(self) -> int:
-        return self._window or max(8, 4 * self.threads)
+        """4 runs in flight per worker thread: enough that no worker waits for the client; the
+        thread count is asked again every 5 s (a cluster's workers come and go)."""
+        if self._window:
+            return self._window
+        now = time.monotonic()
+        if now - self._threads_at > 5.0:
+            self._threads, self._threads_at = self.threads, now
+        return max(8, 4 * self._threads)
 
     # --- runs ---------------------------------------------------------------------------------
     def stream(self, specs: Iterable[RunSpec], dataset: RunDataset | None = None, *,
@@ -210,7 +220,7 @@ class Engine:
                 future, result = next(done)
                 run_id = futures.pop(future)
                 specs_of_run = waiting.pop(run_id)
-                if future.status == "error":  # the scheduler gave up on it (KilledWorker)
+                if future.status != "finished":  # the scheduler gave up on it (KilledWorker)
                     row = failed_row(specs_of_run[0], "lost",
                                      f"{type(result).__name__}: {result}")
                 else:
