@@ -85,9 +85,13 @@ class RunSpec:
 
     def scenario(self) -> Scenario:
         d = self.draw
+        # Scenario gains its `vehicle` with issue 11; until then every run is the paper's
+        # truck (sets.VEHICLES admits nothing else), and after it the set's vehicle is passed
+        vehicle: dict[str, Any] = ({"vehicle": d.vehicle}
+                                   if "vehicle" in Scenario.__dataclass_fields__ else {})
         return Scenario(road=d.road, road_class=d.road_class, speed_kmh=d.speed_kmh,
                         duration_s=d.duration_s, driver_mass_kg=d.driver_mass_kg,
-                        seed=d.scenario_seed)
+                        seed=d.scenario_seed, **vehicle)
 
     def sensors(self) -> SensorParams:
         base = SensorParams()

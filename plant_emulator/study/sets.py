@@ -53,8 +53,8 @@ from plant_emulator.physics.hydraulics import HydraulicParams
 from plant_emulator.physics.truck import TruckParams
 from plant_emulator.scenario import ROAD_KINDS
 
-# The vehicles a set may name. Issue 11 adds "truck" (a `vehicle` field on Scenario): after
-# that merge, add it here and pass `vehicle=` where `runs.RunSpec.scenario` builds the Scenario.
+# The vehicles a set may name. Issue 11 adds "truck" (a `vehicle` field on Scenario, which
+# `runs.RunSpec.scenario` passes on as soon as it exists): after that merge, add it here.
 VEHICLES = ("paper",)
 
 DISTRIBUTIONS = ("value", "uniform", "loguniform", "normal", "choices", "grid")
