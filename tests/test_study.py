@@ -308,3 +308,35 @@ def test_an_interrupt_stops_cleanly_and_leaves_no_process(tmp_path, to_group) ->
     assert again.returncode == 0, again.stderr
     assert "reused 30 from the dataset" in again.stderr
     assert "study engine:" not in again.stderr  # all from the dataset: no cluster started
+
+
+def test_the_pareto_front_and_the_chosen_trial() -> None:
+    from plant_emulator.study.tune import choose, pareto_front
+
+    points = [{"trial": 0, "comfort": 10.0, "power_w": 300.0, "feasible": True},
+              {"trial": 1, "comfort": 8.0, "power_w": 400.0, "feasible": True},
+              {"trial": 2, "comfort": 9.0, "power_w": 450.0, "feasible": True},  # dominated
+              {"trial": 3, "comfort": 5.0, "power_w": 200.0, "feasible": False}]
+    front = pareto_front(points)
+    assert front == [0, 1]
+    assert choose(points, front, two_objective=True, wanted=None) == 1
+    assert choose(points, front, two_objective=False, wanted=None) == 1
+    assert choose(points, front, two_objective=True, wanted=2) == 2
+    assert choose([p | {"feasible": False} for p in points], [], False, None) is None
+
+
+def test_a_failed_run_or_an_end_stop_makes_a_trial_infeasible() -> None:
+    from plant_emulator.study.tune import Objective
+
+    ok = {"status": "ok", "seat_percent": 6.0, "hydraulic_power_mean_w": 300.0,
+          "force_peak_n": 900.0, "endstop_hits": 0}
+    objective = Objective(aggregate="max", force_limit_n=1000.0, power_limit_w=500.0)
+    assert objective.evaluate([ok, ok | {"seat_percent": 8.0}])["feasible"]
+    assert objective.evaluate([ok, ok | {"seat_percent": 8.0}])["values"] == [8.0]
+    assert not objective.evaluate([ok, ok | {"endstop_hits": 1}])["feasible"]
+    assert not objective.evaluate([ok, ok | {"force_peak_n": 1001.0}])["feasible"]
+    assert not objective.evaluate([ok, ok | {"hydraulic_power_mean_w": 501.0}])["feasible"]
+    failed = {"status": "failed", **dict.fromkeys(METRICS)}
+    result = objective.evaluate([ok, failed])
+    assert not result["feasible"] and result["not_ok_runs"] == 1
+    assert Objective(two_objective=True).evaluate([ok])["values"] == [6.0, 300.0]
