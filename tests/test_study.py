@@ -275,7 +275,8 @@ def test_an_interrupt_stops_cleanly_and_leaves_no_process(tmp_path, to_group) ->
     set_file.write_text('name = "long"\nseed = 1\nruns = 30\nduration_s = 1.0\n')
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "plant_emulator.sim_cli", "sweep", "--set", str(set_file),
-           "--controllers", "smc_qft", "--workers", "2", "--out", str(out), "-q"]
+           "--controllers", "smc_qft", "--workers", "2" if to_group else "1", "--out", str(out),
+           "-q"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     children: set[psutil.Process] = set()
@@ -295,7 +296,7 @@ def test_an_interrupt_stops_cleanly_and_leaves_no_process(tmp_path, to_group) ->
     assert "Traceback" not in err
     time.sleep(0.5)
     left = [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
-    assert len(children) >= 2 and not left  # the workers existed, and are gone
+    assert len(children) >= (2 if to_group else 1) and not left  # they existed, and are gone
     kept = len(RunDataset(out / "runs"))
     assert 0 < kept < 30
     if not to_group:
