@@ -187,8 +187,15 @@ def optimize(study: Any, engine: Engine, dataset: RunDataset, kind: str,
     pending: dict[int, tuple[Any, list[dict[str, Any]]]] = {}
     told = 0
 
+    def complete_now() -> int:
+        return len(study.get_trials(deepcopy=False,
+                                    states=(optuna.trial.TrialState.COMPLETE,)))
+
     def source() -> Iterator[RunSpec]:
         for _ in range(todo):
+            # other processes may work on the same study: stop when it has its budget
+            if complete_now() + len(pending) >= trials:
+                return
             trial = study.ask()
             values = space.suggest(trial)
             tables, plant = space.to_run(values, base_tables)
