@@ -8,7 +8,7 @@ import math
 import pytest
 
 from firmware_py.app import ControllerApp
-from firmware_py.core.controllers import ControllerConfig, SineReference
+from firmware_py.core.controllers import ControllerConfig, SeatController, SineReference
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.safety import SafetyMonitor, SafetyParams
 from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
@@ -177,8 +177,9 @@ def test_recovery_needs_recover_good_cycles_and_resets_the_law() -> None:
 def test_entering_safe_ramps_the_command_at_the_stated_rate() -> None:
     mon = SafetyMonitor(period_s=CONTROL_PERIOD_S)
     mon.mode = Mode.ACTIVE
-    d = mon.decide(True, FaultCode.NONE)
-    mon.limit(P.spool_limit_m, d, DT)
+    for _ in range(math.ceil(P.spool_limit_m / (P.slew_rate_limit_m_per_s * DT))):
+        mon.limit(P.spool_limit_m, mon.decide(True, FaultCode.NONE), DT)  # up at the slew limit
+    assert mon.last_command_m == P.spool_limit_m
     d = mon.decide(True, FaultCode.IMPLAUSIBLE)
     assert d.mode is Mode.SAFE
     commands = [mon.limit(P.spool_limit_m, mon.decide(False, FaultCode.SENSOR_STALE), DT)
@@ -289,3 +290,164 @@ def test_reference_clock_restarts_with_the_plant() -> None:
     b.good(P.recover_good_cycles + 2)
     assert b.mode is Mode.ACTIVE
     assert reference_at_last_cycle(b) == pytest.approx(SINE.at((b.step - 1) * DT).position_m)
+
+
+# --- bumpless entry into control (issue 15, Found 1) ---------------------------------------
+
+
+class ForceSpy:
+    """The law demands a constant LAW_FORCE_N every cycle it runs (its diagnostics are the real
+    law's); records the share of that demand which reaches the force loop."""
+
+    LAW_FORCE_N = 100.0
+
+    def __init__(self, app: ControllerApp) -> None:
+        self.shares: list[float] = []
+        law = app.controller.law
+        assert law is not None
+        law_step, loop_step = law.step, app.controller.force_loop.step
+
+        def constant_law(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+            _, d = law_step(*args, **kwargs)
+            return self.LAW_FORCE_N, d
+
+        def spy_loop(force_n: float, *args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+            self.shares.append(force_n / self.LAW_FORCE_N)
+            return loop_step(force_n, *args, **kwargs)
+
+        law.step = constant_law  # type: ignore[method-assign]
+        app.controller.force_loop.step = spy_loop  # type: ignore[method-assign]
+
+
+def _assert_ramps_in(shares: list[float], n: int) -> None:
+    """The k-th control cycle (k = 1..n) passes k/n of the law's force, then all of it."""
+    expected = [min(1.0, k / n) for k in range(1, len(shares) + 1)]
+    assert shares == pytest.approx(expected, abs=1e-12), [round(s, 3) for s in shares[:5]]
+
+
+def test_force_demand_ramps_in_after_init() -> None:
+    b = Bench()
+    spy = ForceSpy(b.app)
+    b.good(P.init_good_cycles)
+    assert b.mode is Mode.ACTIVE
+    b.good(P.ramp_in_cycles + 20)
+    assert len(spy.shares) == P.ramp_in_cycles + 21  # the law ran on every control cycle
+    _assert_ramps_in(spy.shares, P.ramp_in_cycles)
+
+
+def test_force_demand_ramps_in_after_every_safe_recovery() -> None:
+    """60 nominal pairs, 6 empty cycles (SAFE), 200 nominal: the cycle that re-enters ACTIVE
+    runs the law with authority 1/ramp_in_cycles, not with what the cycles outside control
+    would have accumulated; the same again after a second recovery."""
+    b = Bench()
+    spy = ForceSpy(b.app)
+    b.good(60)
+    for _ in range(2):
+        b.stale(P.stale_limit_cycles + 1)
+        assert b.mode is Mode.SAFE
+        spy.shares.clear()
+        b.good(P.recover_good_cycles)
+        assert b.mode is Mode.ACTIVE
+        b.good(P.ramp_in_cycles + 10)
+        _assert_ramps_in(spy.shares, P.ramp_in_cycles)
+
+
+def test_leaving_safe_starts_the_law_afresh() -> None:
+    """The SAFE -> ACTIVE cycle runs the law as a newly built one would on the same reading
+    (estimator, boundary layer, force-loop integral and follow filter all reset), with
+    authority 1/ramp_in_cycles; while SAFE the law does not run at all."""
+    b = active_bench()
+    b.good(300)  # the law has a history now
+    b.stale(P.stale_limit_cycles + 1)
+    assert b.mode is Mode.SAFE
+    calls = []
+    law_step = b.app.controller.step
+
+    def counting_step(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+        calls.append(b.mode)
+        return law_step(*args, **kwargs)
+
+    b.app.controller.step = counting_step  # type: ignore[method-assign]
+    b.good(P.recover_good_cycles - 1)
+    assert b.mode is Mode.SAFE and calls == []
+    m = meas(spool_m=0.0, stroke_m=3e-4, accel=0.4, pressure_pa=1.5e5)
+    b.reading(m)
+    assert b.mode is Mode.ACTIVE and len(calls) == 1
+    fresh = SeatController(ControllerConfig())
+    t_s = (b.step - 1) * CONTROL_PERIOD_S
+    spool, diag = fresh.step(m, t_s, CONTROL_PERIOD_S, 1 / P.ramp_in_cycles)
+    assert b.last.diagnostics == diag
+    assert b.last.spool_command_m == pytest.approx(spool)
+
+
+def test_recovery_cycle_reports_no_fault() -> None:
+    """The status frame's FaultCode is an integer on every cycle, NONE once control resumes."""
+    b = active_bench()
+    b.stale(P.stale_limit_cycles + 1)
+    b.good(P.recover_good_cycles)
+    assert b.mode is Mode.ACTIVE
+    assert b.last.fault is FaultCode.NONE and int(b.last.fault) == 0
+
+
+def test_law_exception_ramps_the_spool_down_and_stays_safe() -> None:
+    """With a command of 6 mm standing, a law that raises: the spool is ramped to centre at the
+    safe rate (30 cycles), never jumped; the law is not run again while SAFE; control resumes
+    after recover_good_cycles, with the law reset."""
+    b = active_bench()
+    real_step = b.app.controller.step
+    b.app.controller.step = lambda *a, **k: (0.006, None)  # type: ignore[method-assign]
+    b.good(10)
+    assert b.last.spool_command_m == pytest.approx(0.006)
+    calls = []
+
+    def boom(*args: object, **kwargs: object) -> None:
+        calls.append(1)
+        raise ZeroDivisionError("law bug")
+
+    b.app.controller.step = boom  # type: ignore[method-assign]
+    sent = []
+    for _ in range(40):
+        b.good()
+        assert b.mode is Mode.SAFE and b.last.fault is FaultCode.INTERNAL
+        sent.append(b.last.spool_command_m)
+    step = P.ramp_rate_m_per_s * DT
+    expected = [max(0.0, 0.006 - step * (k + 1)) for k in range(40)]
+    assert sent == pytest.approx(expected, abs=1e-12)
+    assert calls == [1] and b.app.counters.internal_faults == 1
+    b.app.controller.step = real_step  # type: ignore[method-assign]
+    b.good(P.recover_good_cycles - 40)  # the fault's own cycle was not a good one
+    assert b.mode is Mode.SAFE
+    b.good()
+    assert b.mode is Mode.ACTIVE and b.last.fault is FaultCode.NONE
+
+
+def test_a_railed_accelerometer_takes_the_seat_to_safe() -> None:
+    """+320 m/s^2 (the rail) is accepted for accel_rail_cycles readings, as a floor peak can
+    be; the next one is IMPLAUSIBLE: SAFE at once."""
+    b = active_bench()
+    for k in range(P.accel_rail_cycles + 1):
+        cmd = b.last.spool_command_m
+        b.reading(meas(spool_m=cmd + 1e-6 * (k % 3 - 1), stroke_m=1e-5 * (k % 5),
+                       pressure_pa=2e3 * (k % 4), accel=P.accel_full_scale_mps2))
+        if k < P.accel_rail_cycles:
+            assert b.mode is Mode.ACTIVE, k
+    assert b.mode is Mode.SAFE and b.last.fault is FaultCode.IMPLAUSIBLE
+
+
+def test_a_law_gone_wild_is_slew_limited_in_control() -> None:
+    """A law alternating between +-9.5 mm: the sent command moves one slew step per cycle,
+    and the monitor counts every cycle it held back."""
+    b = active_bench()
+    flip = [1.0]
+
+    def wild(*args: object, **kwargs: object):  # type: ignore[no-untyped-def]
+        flip[0] = -flip[0]
+        return flip[0] * P.spool_limit_m, None
+
+    b.app.controller.step = wild  # type: ignore[method-assign]
+    previous = b.last.spool_command_m
+    for _ in range(30):
+        b.good()
+        assert abs(b.last.spool_command_m - previous) <= P.slew_rate_limit_m_per_s * DT + 1e-15
+        previous = b.last.spool_command_m
+    assert b.app.safety.slew_limited_cycles == 30

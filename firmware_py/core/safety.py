@@ -10,12 +10,14 @@ States and transitions (one evaluation per control cycle, 1 ms; docs/SAFETY.md h
     SAFE ──(recover_good_cycles good cycles in a row)──> ACTIVE (controller reset first)
 
 * A reading is *valid* when its frames passed identifier, length, CRC, alive-counter and
-  range checks (frames.py, e2e.py, canlink.py), it is *fresh* (its PlantStep is newer than the
-  last one applied: firmware_py.app) and the measurements pass the plausibility checks here:
-  all finite (else OUT_OF_RANGE); the stroke within the mechanical travel plus margin and
-  |P_L| <= 1.1 P_s (else IMPLAUSIBLE: straight to SAFE); the stroke moving no faster than
+  range checks (firmware_py.link), it is *fresh* (firmware_py.app) and the measurements pass
+  the plausibility checks here: all finite (else OUT_OF_RANGE); the stroke within the
+  mechanical travel plus margin and |P_L| <= 1.1 P_s, each judged with half a CAN step of
+  tolerance (else IMPLAUSIBLE: straight to SAFE); the accelerometer off its rail (a reading
+  at or beyond accel_rail_fraction of its range for more than accel_rail_cycles readings in a
+  row is IMPLAUSIBLE: a railed or failed sensor); the stroke moving no faster than
   stroke_rate_limit_m_per_s since the previous reading (else OUT_OF_RANGE: the reading is
-  refused, a single spike costs two cycles of DEGRADED); and the spool following its command
+  refused, a single spike costs two cycles of DEGRADED); the spool following its command
   (|x_v - command| <= spool_tracking_tolerance_m, a mismatch held for spool_tracking_cycles
   cycles is IMPLAUSIBLE, so a stuck spool is caught); and no channel frozen (the same bits
   frozen_sensor_cycles readings in a row while controlling is IMPLAUSIBLE: a stuck sensor).
@@ -27,9 +29,14 @@ States and transitions (one evaluation per control cycle, 1 ms; docs/SAFETY.md h
   ramp_rate_m_per_s (default 0.2 m/s: from the 9.5 mm limit to centre in 47.5 ms), never a
   jump, and the Mode field tells the valve driver to open the seat's bypass, so the seat
   falls back to its passive spring/damper. The status frame carries the fault that caused
-  the entry (kept until control resumes). Leaving SAFE (and leaving INIT), the law's force
-  demand is ramped in over ramp_in_cycles (`authority`), so the hand-over is bumpless in
-  force; the spool itself is free to follow the law at once (see `authority`).
+  the entry (kept until control resumes).
+* Entering control (INIT -> ACTIVE, SAFE -> ACTIVE), the law's force demand is ramped in:
+  the k-th cycle in control passes k/ramp_in_cycles of it (`authority`), so the hand-over is
+  bumpless in force; cycles outside control never count.
+* In control the command's rate of change is limited to slew_rate_limit_m_per_s (as panda
+  limits the rate of change of torque), a limit the law's own commands on the comfort sweep
+  never reach (docs/SAFETY.md has the measurement); outside control the tighter safe-state
+  ramp applies.
 * Whatever happens, the command is finite and within +-spool_limit_m.
 """
 
@@ -38,7 +45,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_py.core.errors import require, require_finite_positive
+from firmware_py.core.errors import require, require_finite_positive, require_int
 from firmware_py.core.signals import FaultCode, Measurements, Mode
 
 
@@ -53,6 +60,14 @@ class SafetyParams:
     spool_limit_m: float = 0.0095  # 95 % of the 10 mm spool (force_loop.ForceLoopParams)
     stroke_limit_m: float = 0.12  # mechanical travel 0.10 m + margin
     supply_pressure_pa: float = 10.3425e6
+    # The CAN steps of the channels judged against a limit (dbc/seat.dbc scale factors; a test
+    # holds them to the DBC). A reading is beyond its limit only when it is beyond it by more
+    # than half a step: no value that rounds to the reading then lies within the limit. So the
+    # stroke's raw 24000, which is 0.12 m by the DBC but decodes to 0.12000000000000001, is at
+    # the limit, not beyond it, and the pressure's raw 11377 (11.377 MPa) is the step that holds
+    # 1.1 P_s = 11.37675 MPa.
+    stroke_resolution_m: float = 5e-6  # SEAT_SENSORS_B.Stroke
+    pressure_resolution_pa: float = 1000.0  # SEAT_SENSORS_B.PressureDrop
     spool_tracking_tolerance_m: float = 0.004
     spool_tracking_cycles: int = 50
     # Relative seat-to-base speed bound for the rate check. The valve's no-load flow at full
@@ -62,6 +77,23 @@ class SafetyParams:
     # controlling is frozen (IMPLAUSIBLE). Every channel's noise exceeds one CAN LSB
     # (plant_emulator/physics/sensors.py), so 100 equal readings do not happen by chance; 0 = off.
     frozen_sensor_cycles: int = 100
+    # The command's slew limit in control (outside control: ramp_rate_m_per_s), per second of
+    # cycle period: 8 mm per 1 ms cycle. Chosen from the law's own commands on the comfort
+    # sweep (scripts/safety-margins, docs/SAFETY.md): the largest change from one cycle to the
+    # next of smc_qft and skyhook is 4.9 mm (smc_qft, class D, 90 km/h, 100 kg, one force
+    # spike in 20 s; 2.1 mm at the 99.99th percentile of that run, at most 1.3 mm on classes B
+    # and C), so normal control never reaches 8 mm, while a law gone wild (17 mm a cycle was
+    # seen from a fuzzed stream; +-9.5 mm is 19 mm) needs three cycles to cross the spool.
+    slew_rate_limit_m_per_s: float = 8.0
+    # The accelerometer's range (SEAT_SENSORS_A.SprungAccel, +-320 m/s^2) and its rail: more
+    # than accel_rail_cycles readings in a row at or beyond accel_rail_fraction of the range
+    # are a railed or failed sensor (IMPLAUSIBLE). 10 cycles (10 ms) is how long a sine at the
+    # axle-hop frequency (11 Hz, the slowest mode that could carry such accelerations) stays
+    # above 95 % of its peak (arccos(0.95)/pi of a period = 9.2 ms); the floor's real peaks
+    # near the rail last 1-2 cycles (docs/SAFETY.md: the paper's truck on class D at 90 km/h).
+    accel_full_scale_mps2: float = 320.0
+    accel_rail_fraction: float = 0.95
+    accel_rail_cycles: int = 10
 
     # a sensor that is implausible again and again (stuck, drifting) must not toggle the seat
     # between SAFE and ACTIVE: the 3rd such SAFE entry within 10 s latches SAFE until restart
@@ -71,17 +103,25 @@ class SafetyParams:
     def __post_init__(self) -> None:
         for name in ("init_good_cycles", "stale_limit_cycles", "recover_good_cycles",
                      "latch_after_entries", "latch_window_cycles",
-                     "spool_tracking_cycles", "ramp_in_cycles"):
-            value = getattr(self, name)
-            require(isinstance(value, int) and value >= 1, name, "an integer >= 1", value)
-        require(isinstance(self.frozen_sensor_cycles, int) and self.frozen_sensor_cycles >= 0,
-                "frozen_sensor_cycles", "an integer >= 0 (0: off)", self.frozen_sensor_cycles)
+                     "spool_tracking_cycles", "ramp_in_cycles", "accel_rail_cycles"):
+            require_int(name, getattr(self, name), minimum=1)
+        require_int("frozen_sensor_cycles", self.frozen_sensor_cycles, minimum=0)  # 0: off
         for name in ("ramp_rate_m_per_s", "spool_limit_m", "stroke_limit_m",
                      "supply_pressure_pa", "spool_tracking_tolerance_m",
-                     "stroke_rate_limit_m_per_s"):
+                     "stroke_rate_limit_m_per_s", "stroke_resolution_m",
+                     "pressure_resolution_pa", "slew_rate_limit_m_per_s",
+                     "accel_full_scale_mps2"):
             require_finite_positive(name, getattr(self, name))
+        require(0.0 < self.accel_rail_fraction <= 1.0, "accel_rail_fraction", "in (0, 1]",
+                self.accel_rail_fraction)
         require(abs(self.safe_command_m) <= self.spool_limit_m, "safe_command_m",
                 f"within +-spool_limit_m ({self.spool_limit_m})", self.safe_command_m)
+
+
+def _is_beyond(value: float, limit: float, resolution: float) -> bool:
+    """True when |value| exceeds `limit` by more than half a CAN step (`resolution`): then no
+    value that the sensor could have rounded to this reading lies within the limit."""
+    return abs(value) > limit + 0.5 * resolution
 
 
 #: Faults that leave ACTIVE/DEGRADED for SAFE in the same cycle (no coasting on old data).
@@ -116,8 +156,9 @@ class SafetyMonitor:
         self.is_latched = False  # SAFE until restart (latch_after_entries)
         self._hard_entries: list[int] = []
         self._cycle = 0
-        self._was_using_controller = False
-        self.cycles_in_control = 0
+        self.cycles_in_control = 0  # cycles since control was entered (the ramp-in's count)
+        self.slew_limited_cycles = 0  # control cycles whose command the slew limit held back
+        self._rail_readings = 0  # accelerometer readings on its rail in a row
         self._previous_stroke_m: float | None = None
         self._previous_values: tuple[float, ...] | None = None
         self._frozen_counts = [0, 0, 0, 0, 0]
@@ -134,8 +175,12 @@ class SafetyMonitor:
         previous_stroke, self._previous_stroke_m = self._previous_stroke_m, meas.stroke_m
         elapsed_s = self._cycles_since_reading * self.period_s
         self._cycles_since_reading = 0
-        if abs(meas.stroke_m) > p.stroke_limit_m or abs(meas.pressure_drop_pa) > (
-                1.1 * p.supply_pressure_pa):
+        is_on_rail = abs(meas.sprung_accel_mps2) >= p.accel_rail_fraction * p.accel_full_scale_mps2
+        self._rail_readings = self._rail_readings + 1 if is_on_rail else 0
+        if (_is_beyond(meas.stroke_m, p.stroke_limit_m, p.stroke_resolution_m)
+                or _is_beyond(meas.pressure_drop_pa, 1.1 * p.supply_pressure_pa,
+                              p.pressure_resolution_pa)
+                or self._rail_readings > p.accel_rail_cycles):
             return FaultCode.IMPLAUSIBLE
         if previous_stroke is not None and abs(meas.stroke_m - previous_stroke) > (
                 p.stroke_rate_limit_m_per_s * elapsed_s):
@@ -195,8 +240,11 @@ class SafetyMonitor:
             self.fault = FaultCode.NONE
         if self.mode is not before:
             self.transitions += 1
-        return SafetyDecision(self.mode, self.fault,
-                              self.mode in (Mode.ACTIVE, Mode.DEGRADED), reset)
+        use_controller = self.mode in (Mode.ACTIVE, Mode.DEGRADED)
+        # the ramp-in counts this cycle before the law reads `authority`: the first cycle in
+        # control runs with 1/ramp_in_cycles; any cycle outside control starts it again
+        self.cycles_in_control = self.cycles_in_control + 1 if use_controller else 0
+        return SafetyDecision(self.mode, self.fault, use_controller, reset)
 
     def decide_internal_fault(self) -> SafetyDecision:
         """The law failed this cycle (raised, or returned a non-finite command): SAFE now,
@@ -222,29 +270,29 @@ class SafetyMonitor:
             FaultCode.SENSOR_STALE)
 
     def limit(self, wanted_m: float, decision: SafetyDecision, dt_s: float) -> float:
-        """The command actually sent: ramped towards the law (or the safe command), limited."""
+        """The command actually sent [m]: towards the law's `wanted_m` in control (at most
+        slew_rate_limit_m_per_s), else towards the safe command (at most ramp_rate_m_per_s);
+        always finite and within +-spool_limit_m. A non-finite `wanted_m` holds the previous
+        command (the caller reports it as INTERNAL: firmware_py.app)."""
         p = self.params
         target = wanted_m if decision.use_controller else p.safe_command_m
         if not (isinstance(target, (int, float)) and math.isfinite(target)):
-            # the caller reports this as INTERNAL (firmware_py.app); until then, hold
             target = self.last_command_m
         target = max(-p.spool_limit_m, min(p.spool_limit_m, target))
-        if decision.use_controller:
-            command = target  # the force loop needs its full spool authority (see authority)
-        else:
-            step = p.ramp_rate_m_per_s * dt_s
-            previous = self.last_command_m
-            command = previous + max(-step, min(step, target - previous))
-        if decision.use_controller and not self._was_using_controller:
-            self.cycles_in_control = 0
-        self._was_using_controller = decision.use_controller
-        self.cycles_in_control += 1
+        rate = p.slew_rate_limit_m_per_s if decision.use_controller else p.ramp_rate_m_per_s
+        step = rate * dt_s
+        previous = self.last_command_m
+        command = previous + max(-step, min(step, target - previous))
+        if decision.use_controller and command != target:
+            self.slew_limited_cycles += 1
         command = max(-p.spool_limit_m, min(p.spool_limit_m, command))
         self.last_command_m = command
         return command
 
     def authority(self) -> float:
-        """Share of the law's force demand passed on, 0..1: ramps up over ramp_in_cycles after
-        INIT/SAFE -> ACTIVE (bumpless transfer in force, not in spool: the spool must stay free
-        to cancel the stroke's flow A d_h', or the closed cylinder would build pressure)."""
+        """Share of the law's force demand passed on this cycle, 0..1: k/ramp_in_cycles on the
+        k-th cycle since control was entered (INIT/SAFE -> ACTIVE), so the hand-over is
+        bumpless in force. Call after this cycle's `decide`. The spool is not ramped the same
+        way: it must stay free to cancel the stroke's flow A d_h', or the closed cylinder would
+        build pressure; only the slew limit of `limit` bounds it."""
         return min(1.0, self.cycles_in_control / self.params.ramp_in_cycles)
