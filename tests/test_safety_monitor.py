@@ -12,7 +12,7 @@ import cantools
 import pytest
 
 from firmware_py.core.errors import ConfigError
-from firmware_py.core.safety import SafetyMonitor, SafetyParams
+from firmware_py.core.safety import SafetyDecision, SafetyMonitor, SafetyParams
 from firmware_py.core.signals import FaultCode, Measurements, Mode
 
 P = SafetyParams()
@@ -280,6 +280,20 @@ def test_spool_tracking_tolerance_boundary_and_reset() -> None:
     assert faults[-1] is FaultCode.IMPLAUSIBLE and mon.mode is Mode.SAFE
 
 
+def test_spool_tracking_is_judged_against_the_command_sent() -> None:
+    """A spool standing at a 5 mm command is tracking it; the same spool with the command at
+    0.5 mm is 4.5 mm off, beyond the tolerance, and held spool_tracking_cycles is IMPLAUSIBLE."""
+    mon = active_monitor()
+    for k in range(3 * P.spool_tracking_cycles):
+        assert mon.plausibility(live(k, spool_m=0.005), 0.005) is FaultCode.NONE
+        mon.decide(True, FaultCode.NONE)
+    faults = []
+    for k in range(P.spool_tracking_cycles):
+        faults.append(mon.plausibility(live(k, spool_m=0.005), 0.0005))
+        mon.decide(True, faults[-1])
+    assert faults[-1] is FaultCode.IMPLAUSIBLE and FaultCode.IMPLAUSIBLE not in faults[:-1]
+
+
 def test_spool_tracking_is_not_judged_outside_control() -> None:
     """In INIT the valve driver centres the spool whatever the monitor last sent."""
     mon = monitor()
@@ -375,6 +389,19 @@ def test_the_command_never_leaves_the_spool_limit() -> None:
 
 
 # --- the ramp-in (Found 1), the internal fault and the recovery --------------------------------
+
+
+def test_a_decision_is_what_the_cycle_does() -> None:
+    mon = monitor()
+    assert mon.decide(True, FaultCode.NONE) == SafetyDecision(Mode.INIT, FaultCode.NONE,
+                                                               False, False)
+    good_cycles(mon, P.init_good_cycles)
+    assert mon.decide(True, FaultCode.NONE) == SafetyDecision(Mode.ACTIVE, FaultCode.NONE,
+                                                               True, False)
+    assert mon.decide(False, FaultCode.BAD_CRC) == SafetyDecision(Mode.DEGRADED,
+                                                                  FaultCode.BAD_CRC, True, False)
+    assert mon.decide(True, FaultCode.IMPLAUSIBLE) == SafetyDecision(
+        Mode.SAFE, FaultCode.IMPLAUSIBLE, False, False)
 
 
 def test_authority_counts_control_cycles_only() -> None:
@@ -482,7 +509,7 @@ def test_entries_older_than_the_window_expire() -> None:
 
 def test_latched_safe_never_recovers() -> None:
     mon = _entries_at([300, 300], 10_000)
-    assert mon.is_latched
+    assert mon.is_latched and mon.safe_entries == 3
     good_cycles(mon, 10 * P.recover_good_cycles)
     assert mon.mode is Mode.SAFE and mon.fault is FaultCode.IMPLAUSIBLE
 
@@ -535,7 +562,8 @@ def test_rates_limits_and_resolutions_are_finite_and_positive(field: str) -> Non
 def test_rail_fraction_is_a_share_of_the_range() -> None:
     assert SafetyParams(accel_rail_fraction=1.0).accel_rail_fraction == 1.0
     for bad in (0.0, 1.01, math.nan):
-        with pytest.raises(ConfigError, match=r"^accel_rail_fraction: must be in \(0, 1\], "):
+        with pytest.raises(ConfigError, match=rf"^accel_rail_fraction: must be in \(0, 1\], "
+                                              rf"got {bad!r}$"):
             SafetyParams(accel_rail_fraction=bad)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -11,17 +12,21 @@ from hypothesis import strategies as st
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.smc import (
     BoundaryLayer,
+    LawDiagnostics,
     LayerKind,
     LinearSpringModel,
     MassBounds,
+    ModelEstimate,
     Reference,
     SlidingGains,
     SlidingModeLaw,
     boundary_layer_rate,
     equivalent_control,
     initial_boundary_layer,
+    layer_slope,
     modulated_gain,
     sat,
+    sign,
     sliding_surface,
     switching_gain,
 )
@@ -193,3 +198,209 @@ def test_property_would_catch_a_gain_too_small() -> None:
     x, v, m, xs = 0.0, 2.0, 100.0, -0.3  # heavy driver, large s
     force, d = law.step(x, v, ref, 1e-3)
     assert d.s * _s_dot(law, force, m, xs, x, v, ref) > -0.1 * abs(d.s)
+
+
+
+# --- the law's step: every layer, its state and its diagnostics -------------------------------
+
+B = math.sqrt(2.0)  # beta for 50-100 kg
+B_ES = MassBounds().b_es
+GAINS = SlidingGains(20.0, 0.1, 0.0)
+
+
+class RecordingModel:
+    """A seat model whose f_es depends on the velocity and the context it is handed, and that
+    records every call: the law must hand it the state (or the desired state) and the context."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[float, float, object]] = []
+
+    def estimate(self, position_m: float, velocity_mps: float, context: object) -> ModelEstimate:
+        self.calls.append((position_m, velocity_mps, context))
+        assert isinstance(context, float)
+        return ModelEstimate(-3.0 * position_m - 2.0 * velocity_mps + context, 0.5 + context)
+
+
+def test_sign_layer_step_by_hand_with_a_moving_reference() -> None:
+    """x_err = x - x_d with x_d != 0; U = (U_es - k sgn s)/b_es; no layer state."""
+    model = RecordingModel()
+    law = SlidingModeLaw(model, MassBounds(), SlidingGains(20.0, 0.1, 2.0))
+    ref = Reference(0.02, 0.1, 0.5)
+    force, d = law.step(0.01, -0.05, ref, 1e-3, 0.25)
+    err, err_rate = 0.01 - 0.02, -0.05 - 0.1
+    s = err_rate + 20.0 * err
+    f_es, f_bound = -3.0 * 0.01 - 2.0 * -0.05 + 0.25, 0.5 + 0.25
+    u_es = -f_es + 0.5 - 20.0 * err_rate - 2.0 * s
+    k = B * (f_bound + 0.1) + (B - 1) * abs(u_es) + (B - 2) * 2.0 * abs(s)
+    assert model.calls == [(0.01, -0.05, 0.25)]
+    assert dataclasses.astuple(d) == pytest.approx(
+        dataclasses.astuple(LawDiagnostics(s, 0.0, 0.0, k, k, u_es, 0.0, (u_es + k) / B_ES)))
+    assert force == d.force_n and s < 0.0
+
+
+@pytest.mark.parametrize(("position", "share"), [(0.01, 0.4), (0.05, 1.0), (-0.05, -1.0)])
+def test_fixed_layer_step_by_hand(position: float, share: float) -> None:
+    """k sat(s/phi) with phi = phi_initial, constant: s = 20 x at rest, phi 0.5."""
+    law = SlidingModeLaw(LinearSpringModel(), MassBounds(), GAINS,
+                         BoundaryLayer(kind=LayerKind.FIXED, phi_initial=0.5))
+    for _ in range(3):  # the layer does not move
+        force, d = law.step(position, 0.0, Reference(0.0, 0.0, 0.0), 1e-3)
+    assert d.s == pytest.approx(20.0 * position) and sat(d.s / 0.5) == pytest.approx(share)
+    est = LinearSpringModel().estimate(position, 0.0, None)
+    k = B * (est.f_bound + 0.1) + (B - 1) * abs(est.f_es)
+    assert (d.phi, d.phi_dot, d.k_desired) == (0.5, 0.0, 0.0) and law.phi == 0.5
+    assert d.k == pytest.approx(k) and d.k_bar == d.k
+    assert force == pytest.approx((-est.f_es - k * share) / B_ES)
+
+
+def test_time_varying_layer_starts_at_eq20_and_integrates_eq21_22() -> None:
+    """phi(0) from eq. 20 at x_d(0) (phi' = 0 there), then explicit Euler of eq. 21/22 with the
+    command of step n formed from phi_n, and k_bar from eq. 23/24."""
+    model = RecordingModel()
+    law = SlidingModeLaw(model, MassBounds(), GAINS, BoundaryLayer(kind=LayerKind.TIME_VARYING))
+    ref0, ref1 = Reference(0.0, 0.0, 0.0), Reference(0.01, 0.2, 3.0)
+    _, d0 = law.step(0.003, 0.01, ref0, 1e-3, 0.1)
+    assert model.calls[1] == (0.0, 0.0, 0.1)  # k(x_d) is evaluated at the desired state
+    est_d = ModelEstimate(0.1, 0.6)  # RecordingModel at x_d = 0, x_d' = 0, context 0.1
+    k_d0 = B * (est_d.f_bound + 0.1) + (B - 1) * abs(-est_d.f_es + 0.0)
+    phi0 = k_d0 / layer_slope(20.0, 0.0, B)
+    assert d0.k_desired == pytest.approx(k_d0) and d0.phi == pytest.approx(phi0)
+    assert d0.phi_dot == pytest.approx(0.0, abs=1e-12) and law.phi == pytest.approx(phi0)
+    force, d1 = law.step(0.003, 0.01, ref1, 1e-3, 0.1)
+    assert model.calls[-1] == (0.01, 0.2, 0.1)
+    f_d = -3.0 * 0.01 - 2.0 * 0.2 + 0.1
+    k_d1 = B * (0.6 + 0.1) + (B - 1) * abs(-f_d + 3.0)
+    phi_dot = boundary_layer_rate(phi0, k_d1, 20.0, 0.0, B)
+    assert d1.k_desired == pytest.approx(k_d1) and d1.phi == pytest.approx(phi0)
+    assert d1.phi_dot == pytest.approx(phi_dot) and phi_dot > 0.0
+    assert law.phi == pytest.approx(phi0 + 1e-3 * phi_dot)
+    k_bar = modulated_gain(d1.k, k_d1, phi0, 20.0, 0.0, B, B)
+    assert d1.k_bar == pytest.approx(k_bar) and d1.k_bar != pytest.approx(d1.k)
+    assert force == pytest.approx((d1.u_es - k_bar * sat(d1.s / phi0)) / B_ES)
+
+
+def test_time_varying_layer_uses_the_given_initial_phi_and_its_floor() -> None:
+    law = SlidingModeLaw(LinearSpringModel(), MassBounds(), GAINS,
+                         BoundaryLayer(kind=LayerKind.TIME_VARYING, phi_initial=1.0,
+                                       phi_floor=0.5))
+    _, d = law.step(0.0, 0.0, Reference(0.0, 0.0, 0.0), 1e-2)
+    assert d.phi == 1.0 and d.phi_dot < 0.0
+    for _ in range(300):  # eq. 22 shrinks the layer towards k(x_d)/slope = 0.17; the floor holds
+        law.step(0.0, 0.0, Reference(0.0, 0.0, 0.0), 1e-2)
+    assert law.phi == 0.5
+
+
+def test_reset_returns_to_the_initial_layer() -> None:
+    law = SlidingModeLaw(LinearSpringModel(), MassBounds(), GAINS,
+                         BoundaryLayer(kind=LayerKind.TIME_VARYING, phi_initial=0.1))
+    for _ in range(50):
+        law.step(0.02, 0.3, Reference(0.0, 0.0, 0.0), 1e-3)
+    assert law.phi != pytest.approx(0.1)
+    law.reset()
+    assert law.phi == 0.1
+    law.reset(phi_initial=0.3)
+    assert law.phi == 0.3
+    free = SlidingModeLaw(LinearSpringModel(), MassBounds(), GAINS,
+                          BoundaryLayer(kind=LayerKind.TIME_VARYING))
+    _, first = free.step(0.0, 0.0, Reference(0.0, 0.0, 0.0), 1e-3)
+    free.step(0.02, 0.3, Reference(0.01, 0.0, 0.0), 1e-3)
+    free.reset()
+    assert free.phi is None
+    _, again = free.step(0.0, 0.0, Reference(0.0, 0.0, 0.0), 1e-3)
+    assert again.phi == first.phi  # eq. 20 again
+
+
+def test_an_explicit_beta_d_is_used_for_the_layer() -> None:
+    law = SlidingModeLaw(LinearSpringModel(), MassBounds(), GAINS,
+                         BoundaryLayer(kind=LayerKind.TIME_VARYING, beta_d=2.0))
+    assert law.beta_d == 2.0 and law.beta == pytest.approx(B)
+    _, d = law.step(0.0, 0.0, Reference(0.0, 0.0, 0.0), 1e-3)
+    est = LinearSpringModel().estimate(0.0, 0.0, None)
+    k_d = 2.0 * (est.f_bound + 0.1) + 1.0 * abs(est.f_es)
+    assert d.k_desired == pytest.approx(k_d) and d.phi == pytest.approx(k_d / (20.0 / 4.0))
+
+
+# --- the functions' own edges ------------------------------------------------------------------
+
+
+def test_sat_and_sign_at_their_edges() -> None:
+    assert [sat(v) for v in (-1.5, -1.0, 1.0, 1.5)] == [-1.0, -1.0, 1.0, 1.0]
+    assert [sign(v) for v in (-2.0, -1e-300, 0.0, 1e-300, 0.5)] == [-1.0, -1.0, 0.0, 1.0, 1.0]
+
+
+def test_defaults_of_the_optional_terms_are_the_desired_state() -> None:
+    """alpha and s default to 0 separately: giving one of them alone adds no alpha s term."""
+    assert equivalent_control(-1.5, 0.2, 0.1, 20.0, alpha_per_s=3.0) == pytest.approx(-0.3)
+    assert equivalent_control(-1.5, 0.2, 0.1, 20.0, s=0.5) == pytest.approx(-0.3)
+    base = switching_gain(0.5, 0.1, B, -2.0)
+    assert switching_gain(0.5, 0.1, B, -2.0, alpha_per_s=4.0) == pytest.approx(base)
+    assert switching_gain(0.5, 0.1, B, -2.0, s=0.25) == pytest.approx(base)
+
+
+def test_modulated_gain_just_inside_eq23() -> None:
+    """A bracket of 0.5 (between 0 and 1) is eq. 23's side: k - (beta_d/beta)^2 bracket."""
+    lam, alpha, b, bd = 20.0, 1.0, 2.0, math.sqrt(2.0)
+    assert modulated_gain(3.0, 1.4, 0.1, lam, alpha, b, bd) == pytest.approx(3.0 - 0.5 * 0.5)
+
+
+def test_linear_spring_model_bound_below_one_and_asymmetric_bounds() -> None:
+    """F is the largest |f_es - f| over the four corners, whatever its size, and the corners
+    are the base's own bounds (x - x_s,min and x - x_s,max, not their mirror)."""
+    model = LinearSpringModel(spring_n_per_m=10.0, sprung_position_min_m=-0.1,
+                              sprung_position_max_m=0.3, sprung_estimate_rule="midpoint")
+    est = model.estimate(0.05, 0.0, None)
+    f_es = -(10.0 / math.sqrt(5000.0)) * (0.05 - 0.1)
+    corners = [abs(f_es + (10.0 / m) * (0.05 - xs)) for m in (50.0, 100.0) for xs in (-0.1, 0.3)]
+    assert est.f_es == pytest.approx(f_es) and est.f_bound == pytest.approx(max(corners))
+    assert est.f_bound < 1.0
+
+
+# --- parameters: every rule, its boundary and its message --------------------------------------
+
+
+@pytest.mark.parametrize(("build", "message"), [
+    (lambda: MassBounds(mass_min_kg=-1.0), "mass_min_kg: must be a finite number > 0, got -1.0"),
+    (lambda: MassBounds(mass_max_kg=math.nan), "mass_max_kg: must be a finite number > 0, got nan"),
+    (lambda: MassBounds(120.0, 100.0), "mass_min_kg: must be <= mass_max_kg (100.0), got 120.0"),
+    (lambda: SlidingGains(lambda_per_s=0.0), "lambda_per_s: must be a finite number > 0, got 0.0"),
+    (lambda: SlidingGains(eta_mps2=-0.1), "eta_mps2: must be a finite number > 0, got -0.1"),
+    (lambda: SlidingGains(alpha_per_s=math.inf), "alpha_per_s: must be a finite number, got inf"),
+    (lambda: SlidingGains(alpha_per_s=-1.0), "alpha_per_s: must be >= 0, got -1.0"),
+    (lambda: BoundaryLayer(phi_initial=0.0), "phi_initial: must be a finite number > 0, got 0.0"),
+    (lambda: BoundaryLayer(kind=LayerKind.FIXED),
+     "phi_initial: must be given for a fixed layer, got None"),
+    (lambda: BoundaryLayer(beta_d=math.nan), "beta_d: must be a finite number, got nan"),
+    (lambda: BoundaryLayer(beta_d=0.9), "beta_d: must be >= 1, got 0.9"),
+    (lambda: BoundaryLayer(phi_floor=0.0), "phi_floor: must be a finite number > 0, got 0.0"),
+    (lambda: LinearSpringModel(spring_n_per_m=0.0),
+     "spring_n_per_m: must be a finite number > 0, got 0.0"),
+    (lambda: LinearSpringModel(sprung_position_min_m=-math.inf),
+     "sprung_position_min_m: must be a finite number, got -inf"),
+    (lambda: LinearSpringModel(sprung_position_max_m=math.nan),
+     "sprung_position_max_m: must be a finite number, got nan"),
+    (lambda: LinearSpringModel(sprung_position_min_m=0.5),
+     "sprung_position_min_m: must be <= sprung_position_max_m (0.3), got 0.5"),
+    (lambda: LinearSpringModel(sprung_estimate_rule="mean"),
+     "sprung_estimate_rule: must be 'paper' or 'midpoint', got 'mean'"),
+    (lambda: SlidingModeLaw(LinearSpringModel(), MassBounds(), SlidingGains(20.0, 0.1, 5.0),
+                            BoundaryLayer(kind=LayerKind.TIME_VARYING, beta_d=2.0)),
+     "alpha_per_s: must be < lambda/beta_d^2 = 5 for a time-varying layer (eq. 20), got 5.0"),
+])
+def test_params_are_refused_with_field_rule_and_value(build, message: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError) as err:
+        build()
+    assert str(err.value) == message
+
+
+def test_params_at_their_boundary_are_accepted() -> None:
+    assert MassBounds(75.0, 75.0).beta == 1.0
+    assert SlidingGains(alpha_per_s=0.0).alpha_per_s == 0.0
+    assert BoundaryLayer(beta_d=1.0).beta_d == 1.0
+    assert LinearSpringModel(sprung_position_min_m=0.1, sprung_position_max_m=0.1
+                             ).sprung_position_estimate_m == pytest.approx(0.1)
+    law = SlidingModeLaw(LinearSpringModel(), MassBounds(), SlidingGains(20.0, 0.1, 4.99),
+                         BoundaryLayer(kind=LayerKind.TIME_VARYING, beta_d=2.0))
+    assert law.beta_d == 2.0
+    # the slope only matters for the time-varying layer
+    assert SlidingModeLaw(LinearSpringModel(), MassBounds(), SlidingGains(20.0, 0.1, 50.0),
+                          BoundaryLayer(kind=LayerKind.FIXED, phi_initial=0.1)).phi == 0.1
