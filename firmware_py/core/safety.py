@@ -81,7 +81,7 @@ class SafetyParams:
     # cycle period: 8 mm per 1 ms cycle. Chosen from the law's own commands on the comfort
     # sweep (scripts/safety-margins, docs/SAFETY.md): the largest change from one cycle to the
     # next of smc_qft and skyhook is 4.9 mm (smc_qft, class D, 90 km/h, 100 kg, one force
-    # spike in 20 s; 2.1 mm at the 99.99th percentile of that run, at most 1.3 mm on classes B
+    # spike in 20 s; 2.1 mm at the 99.99th percentile of that run, at most 1.0 mm on classes B
     # and C), so normal control never reaches 8 mm, while a law gone wild (17 mm a cycle was
     # seen from a fuzzed stream; +-9.5 mm is 19 mm) needs three cycles to cross the spool.
     slew_rate_limit_m_per_s: float = 8.0
