@@ -94,6 +94,11 @@ STATE_NAMES = (
 # oil column (~40 Hz); RK4 at 0.1 ms resolves them with a wide margin, and halving it changes
 # the seat's acceleration RMS by far less than 1 % (tests/test_model.py, scripts/bench_plant.py).
 DEFAULT_DT_INTERNAL_S = 1e-4
+# A state or output beyond this magnitude (in its SI unit) has left every physical range the
+# plant models (pressures are below 1e8 Pa, accelerations below 1e4 m/s^2): the integration
+# has diverged, as surely as a NaN, and the run stops with PlantDivergedError instead of
+# handing the metrics numbers whose squares overflow.
+DIVERGED_MAGNITUDE = 1e12
 
 RoadSample = Sequence[float]  # (road_1_m, road_1_rate_mps, road_2_m, road_2_rate_mps)
 RoadFunction = Callable[[float], RoadSample]
@@ -370,9 +375,12 @@ def _advance(
             counters[1] += 1
         counters[0] = 1 if engaged else 0
     for j in range(n):
-        if not math.isfinite(x[j]):
+        if not abs(x[j]) < DIVERGED_MAGNITUDE:  # also NaN: every comparison with it fails
             return False
     _outputs(x, road1, tp, hp, is_bypassed, k1, out)
+    for j in range(out.size):  # noqa: SIM110 - numba: a loop. The outputs too: they can overflow
+        if not abs(out[j]) < DIVERGED_MAGNITUDE:
+            return False
     return True
 
 

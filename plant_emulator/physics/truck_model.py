@@ -55,6 +55,7 @@ from plant_emulator.physics.driver import DriverParams
 from plant_emulator.physics.hydraulics import HydraulicParams
 from plant_emulator.physics.model import (
     DEFAULT_DT_INTERNAL_S,
+    DIVERGED_MAGNITUDE,
     PlantTruth,
     _hermite,
     flush_stale_kernel_caches,
@@ -259,9 +260,12 @@ def _advance(x: np.ndarray, command: float, road0: np.ndarray, road1: np.ndarray
                 counters[2] += 1
             counters[3 + t] = 1 if off else 0
     for j in range(n):
-        if not math.isfinite(x[j]):
+        if not abs(x[j]) < DIVERGED_MAGNITUDE:  # also NaN: every comparison with it fails
             return False
     _outputs(x, road1, cp, kp, sp, dp, hp, is_bypassed, k1, tyres, out)
+    for j in range(out.size):  # noqa: SIM110 - numba: a loop. The outputs too: they can overflow
+        if not abs(out[j]) < DIVERGED_MAGNITUDE:
+            return False
     return True
 
 
