@@ -27,6 +27,14 @@ from firmware_py.core.controllers import ControllerConfig, ControllerDiagnostics
 from firmware_py.core.safety import SafetyMonitor, SafetyParams
 from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
 
+# Enum members as module constants for the cycle: in Python 3.11 `Mode.ACTIVE` costs a
+# metaclass __getattr__ dispatch (~180 ns, ten times a global's lookup) every time.
+_FAULT_BAD_COUNTER = FaultCode.BAD_COUNTER
+_FAULT_NONE = FaultCode.NONE
+_FAULT_SENSOR_STALE = FaultCode.SENSOR_STALE
+_MODE_INIT = Mode.INIT
+_MODE_SAFE = Mode.SAFE
+
 STEP_MODULUS = 1 << 16  # PlantStep / EchoStep (dbc/seat.dbc) wrap here
 #: Consecutive plant steps of a new sequence (each the previous + 1, all refused as not newer)
 #: that replace the freshness reference while out of control: a restarted plant. Ten steps
@@ -85,7 +93,7 @@ class ControllerApp:
         self._ref_steps = -1
 
     def cycle(self, reading: SensorReading | None,
-              link_fault: FaultCode = FaultCode.NONE) -> CycleOutput:
+              link_fault: FaultCode = _FAULT_NONE) -> CycleOutput:
         """One control period on the newest reading since the last one (None: none came;
         `link_fault` says why frames were refused, if they were)."""
         c = self.counters
@@ -96,17 +104,17 @@ class ControllerApp:
             self._echo_step = reading.step
             if not self._is_fresh(reading.step):
                 c.old_readings += 1
-                reading, fault = None, FaultCode.BAD_COUNTER
+                reading, fault = None, _FAULT_BAD_COUNTER
         self._ref_steps = self._plant_steps if reading is not None else self._ref_steps + 1
         if reading is not None:
             c.readings += 1
             fault = safety.plausibility(reading.measurements, safety.last_command_m)
-            if fault is FaultCode.NONE:
+            if fault is _FAULT_NONE:
                 self._last_meas = reading.measurements
         else:
             c.stale_cycles += 1
-            if fault is FaultCode.NONE:
-                fault = FaultCode.SENSOR_STALE
+            if fault is _FAULT_NONE:
+                fault = _FAULT_SENSOR_STALE
         decision = safety.decide(reading is not None, fault)
         if decision.reset_controller:
             self.controller.reset()
@@ -121,7 +129,7 @@ class ControllerApp:
                         safety.authority())
                     if not math.isfinite(wanted):
                         raise FloatingPointError(f"spool command {wanted!r}")
-                elif decision.mode is Mode.INIT and reading is not None:
+                elif decision.mode is _MODE_INIT and reading is not None:
                     self.controller.estimator.step(meas, self.period_s)  # warm up, no output
             except Exception:  # noqa: BLE001 - the loop must not die of the law's bug
                 # An internal fault is a defined state, not a crash: SAFE at once, and the
@@ -144,7 +152,8 @@ class ControllerApp:
             self._newest_step = step
             self._candidate_run = 0
             return True
-        if self.safety.mode in (Mode.INIT, Mode.SAFE):
+        mode = self.safety.mode
+        if mode is _MODE_INIT or mode is _MODE_SAFE:
             if self._candidate_run and step == (self._candidate_step + 1) % STEP_MODULUS:
                 self._candidate_run += 1
             else:

@@ -36,6 +36,12 @@ from firmware_py.core.smc import (
     SlidingModeLaw,
 )
 
+# Enum members as module constants for the cycle: in Python 3.11 `Mode.ACTIVE` costs a
+# metaclass __getattr__ dispatch (~180 ns, ten times a global's lookup) every time.
+_LAYER_FIXED = LayerKind.FIXED
+_LAYER_SIGN = LayerKind.SIGN
+_LAYER_TIME_VARYING = LayerKind.TIME_VARYING
+
 
 class ControllerKind(Enum):
     PASSIVE = "passive"
@@ -43,6 +49,14 @@ class ControllerKind(Enum):
     SMC = "smc"
     SMC_FIXED = "smc_fixed"
     SMC_QFT = "smc_qft"
+
+
+# (this module's own enum, as constants for the cycle: see the note above)
+_KIND_PASSIVE = ControllerKind.PASSIVE
+_KIND_SKYHOOK = ControllerKind.SKYHOOK
+_KIND_SMC = ControllerKind.SMC
+_KIND_SMC_FIXED = ControllerKind.SMC_FIXED
+_KIND_SMC_QFT = ControllerKind.SMC_QFT
 
 
 # --- references ---------------------------------------------------------------------------
@@ -266,17 +280,17 @@ class SeatController:
         self.estimator = Estimator(c.estimator)
         self.force_loop = ForceLoop(c.valve, c.force_loop)
         self.law: SlidingModeLaw | None = None
-        if c.kind in (ControllerKind.SMC, ControllerKind.SMC_FIXED, ControllerKind.SMC_QFT):
+        if c.kind in (_KIND_SMC, _KIND_SMC_FIXED, _KIND_SMC_QFT):
             model = c.seat_model or SeatForceModel(masses=c.masses)
             layer = {
-                ControllerKind.SMC: BoundaryLayer(kind=LayerKind.SIGN),
-                ControllerKind.SMC_FIXED: BoundaryLayer(
-                    kind=LayerKind.FIXED, phi_initial=c.phi_initial or 0.1),
-                ControllerKind.SMC_QFT: BoundaryLayer(
-                    kind=LayerKind.TIME_VARYING, phi_initial=c.phi_initial),
+                _KIND_SMC: BoundaryLayer(kind=_LAYER_SIGN),
+                _KIND_SMC_FIXED: BoundaryLayer(
+                    kind=_LAYER_FIXED, phi_initial=c.phi_initial or 0.1),
+                _KIND_SMC_QFT: BoundaryLayer(
+                    kind=_LAYER_TIME_VARYING, phi_initial=c.phi_initial),
             }[c.kind]
             self.law = SlidingModeLaw(model, c.masses, c.gains, layer)
-        elif c.kind not in (ControllerKind.PASSIVE, ControllerKind.SKYHOOK):
+        elif c.kind not in (_KIND_PASSIVE, _KIND_SKYHOOK):
             raise ConfigError(f"kind: unknown controller {c.kind!r}")
         self.last_estimate: SeatStateEstimate | None = None
         ref = c.reference
@@ -286,7 +300,7 @@ class SeatController:
     @property
     def is_bypassed(self) -> bool:
         """True for the passive seat: the actuator's bypass valve is open."""
-        return self.kind is ControllerKind.PASSIVE
+        return self.kind is _KIND_PASSIVE
 
     def reset(self) -> None:
         self.estimator.reset()
@@ -306,7 +320,7 @@ class SeatController:
                                    est.base_accel_mps2, dt_s)
         else:
             ref = self.config.reference.at(t_s)
-        if self.kind is ControllerKind.PASSIVE:
+        if self.kind is _KIND_PASSIVE:
             return 0.0, ControllerDiagnostics(0.0, 0.0, 0.0, NAN, NAN, NAN, NAN, NAN,
                                               ref.position_m, est.seat_position_m,
                                               est.seat_velocity_mps, False)

@@ -44,9 +44,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from firmware_py.core.errors import require, require_finite_positive, require_int
 from firmware_py.core.signals import FaultCode, Measurements, Mode
+
+# Enum members as module constants for the cycle: in Python 3.11 `Mode.ACTIVE` costs a
+# metaclass __getattr__ dispatch (~180 ns, ten times a global's lookup) every time.
+_FAULT_IMPLAUSIBLE = FaultCode.IMPLAUSIBLE
+_FAULT_INTERNAL = FaultCode.INTERNAL
+_FAULT_NONE = FaultCode.NONE
+_FAULT_OUT_OF_RANGE = FaultCode.OUT_OF_RANGE
+_FAULT_SENSOR_STALE = FaultCode.SENSOR_STALE
+_MODE_ACTIVE = Mode.ACTIVE
+_MODE_DEGRADED = Mode.DEGRADED
+_MODE_INIT = Mode.INIT
+_MODE_SAFE = Mode.SAFE
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,18 +131,11 @@ class SafetyParams:
                 f"within +-spool_limit_m ({self.spool_limit_m})", self.safe_command_m)
 
 
-def _is_beyond(value: float, limit: float, resolution: float) -> bool:
-    """True when |value| exceeds `limit` by more than half a CAN step (`resolution`): then no
-    value that the sensor could have rounded to this reading lies within the limit."""
-    return abs(value) > limit + 0.5 * resolution
-
-
 #: Faults that leave ACTIVE/DEGRADED for SAFE in the same cycle (no coasting on old data).
-_IMMEDIATE_SAFE = frozenset({FaultCode.IMPLAUSIBLE, FaultCode.INTERNAL})
+_IMMEDIATE_SAFE = frozenset({_FAULT_IMPLAUSIBLE, _FAULT_INTERNAL})
 
 
-@dataclass(frozen=True, slots=True)
-class SafetyDecision:
+class SafetyDecision(NamedTuple):  # built every cycle: a NamedTuple
     mode: Mode
     fault: FaultCode
     use_controller: bool  # run the law this cycle (ACTIVE or DEGRADED)
@@ -145,8 +151,8 @@ class SafetyMonitor:
         require_finite_positive("period_s", period_s)
         self.params = params or SafetyParams()
         self.period_s = period_s
-        self.mode = Mode.INIT
-        self.fault = FaultCode.NONE
+        self.mode = _MODE_INIT
+        self.fault = _FAULT_NONE
         self.good_streak = 0
         self.stale_cycles = 0
         self.spool_mismatch_cycles = 0
@@ -163,51 +169,67 @@ class SafetyMonitor:
         self._previous_values: tuple[float, ...] | None = None
         self._frozen_counts = [0, 0, 0, 0, 0]
         self._cycles_since_reading = 1
+        # the checks' thresholds, once. A reading is beyond a limit only when |value| exceeds it
+        # by more than half a CAN step (the channel's resolution): then no value the sensor
+        # could have rounded to this reading lies within the limit (docs/SAFETY.md)
+        p = self.params
+        self._rail_mps2 = p.accel_rail_fraction * p.accel_full_scale_mps2
+        self._stroke_beyond_m = p.stroke_limit_m + 0.5 * p.stroke_resolution_m
+        self._pressure_beyond_pa = 1.1 * p.supply_pressure_pa + 0.5 * p.pressure_resolution_pa
 
     def plausibility(self, meas: Measurements, previous_command_m: float) -> FaultCode:
         """FaultCode.NONE when the reading is plausible, else why not (call once per
         received reading, before `decide` of the same cycle)."""
         p = self.params
-        values = (meas.sprung_accel_mps2, meas.roll_rad, meas.spool_position_m,
-                  meas.pressure_drop_pa, meas.stroke_m)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
-            return FaultCode.OUT_OF_RANGE
-        previous_stroke, self._previous_stroke_m = self._previous_stroke_m, meas.stroke_m
+        accel, roll, spool, pressure, stroke = meas
+        try:  # every channel a number, neither NaN nor infinite (x - x is 0 only for those)
+            is_finite = (accel - accel == 0 and roll - roll == 0 and spool - spool == 0
+                         and pressure - pressure == 0 and stroke - stroke == 0)
+        except TypeError:  # not a number at all
+            is_finite = False
+        if not is_finite:
+            return _FAULT_OUT_OF_RANGE
+        previous_stroke, self._previous_stroke_m = self._previous_stroke_m, stroke
         elapsed_s = self._cycles_since_reading * self.period_s
         self._cycles_since_reading = 0
-        is_on_rail = abs(meas.sprung_accel_mps2) >= p.accel_rail_fraction * p.accel_full_scale_mps2
+        is_on_rail = abs(accel) >= self._rail_mps2
         self._rail_readings = self._rail_readings + 1 if is_on_rail else 0
-        if (_is_beyond(meas.stroke_m, p.stroke_limit_m, p.stroke_resolution_m)
-                or _is_beyond(meas.pressure_drop_pa, 1.1 * p.supply_pressure_pa,
-                              p.pressure_resolution_pa)
+        if (abs(stroke) > self._stroke_beyond_m or abs(pressure) > self._pressure_beyond_pa
                 or self._rail_readings > p.accel_rail_cycles):
-            return FaultCode.IMPLAUSIBLE
-        if previous_stroke is not None and abs(meas.stroke_m - previous_stroke) > (
+            return _FAULT_IMPLAUSIBLE
+        if previous_stroke is not None and abs(stroke - previous_stroke) > (
                 p.stroke_rate_limit_m_per_s * elapsed_s):
-            return FaultCode.OUT_OF_RANGE  # refused, not SAFE: a spike is one bad reading
-        if self._is_frozen(values):
-            return FaultCode.IMPLAUSIBLE
-        if self.mode in (Mode.ACTIVE, Mode.DEGRADED) and abs(
-                meas.spool_position_m - previous_command_m) > p.spool_tracking_tolerance_m:
+            return _FAULT_OUT_OF_RANGE  # refused, not SAFE: a spike is one bad reading
+        if self._is_frozen(meas):
+            return _FAULT_IMPLAUSIBLE
+        mode = self.mode
+        if (mode is _MODE_ACTIVE or mode is _MODE_DEGRADED) and abs(
+                spool - previous_command_m) > p.spool_tracking_tolerance_m:
             self.spool_mismatch_cycles += 1
             if self.spool_mismatch_cycles >= p.spool_tracking_cycles:
-                return FaultCode.IMPLAUSIBLE
+                return _FAULT_IMPLAUSIBLE
         else:
             self.spool_mismatch_cycles = 0
-        return FaultCode.NONE
+        return _FAULT_NONE
 
-    def _is_frozen(self, values: tuple[float, ...]) -> bool:
+    def _is_frozen(self, values: Measurements) -> bool:
         """True when some channel (roll excepted: it sits still on a flat road within its
         noise, and the law does not use it) has repeated itself frozen_sensor_cycles times
         while controlling."""
         previous, self._previous_values = self._previous_values, values
         limit = self.params.frozen_sensor_cycles
-        if not limit or previous is None or self.mode not in (Mode.ACTIVE, Mode.DEGRADED):
-            self._frozen_counts = [0, 0, 0, 0, 0]
+        mode = self.mode
+        counts = self._frozen_counts
+        if not limit or previous is None or not (mode is _MODE_ACTIVE or mode is _MODE_DEGRADED):
+            counts[0] = counts[1] = counts[2] = counts[3] = counts[4] = 0
             return False
-        for i, (v, w) in enumerate(zip(values, previous, strict=True)):
-            self._frozen_counts[i] = self._frozen_counts[i] + 1 if (v == w and i != 1) else 0
-        return max(self._frozen_counts) >= limit
+        a, _, c, d, e = values  # the five channels, unrolled (roll, [1], never counts)
+        pa, _, pc, pd, pe = previous
+        counts[0] = counts[0] + 1 if a == pa else 0
+        counts[2] = counts[2] + 1 if c == pc else 0
+        counts[3] = counts[3] + 1 if d == pd else 0
+        counts[4] = counts[4] + 1 if e == pe else 0
+        return max(counts) >= limit
 
     def decide(self, has_fresh_reading: bool, reading_fault: FaultCode) -> SafetyDecision:
         """One cycle's state transition. `reading_fault` explains a missing/invalid reading
@@ -217,30 +239,31 @@ class SafetyMonitor:
         before = self.mode
         self._cycle += 1
         self._cycles_since_reading = min(self._cycles_since_reading + 1, 1_000_000)
-        is_good = has_fresh_reading and reading_fault is FaultCode.NONE
+        is_good = has_fresh_reading and reading_fault is _FAULT_NONE
         self.good_streak = self.good_streak + 1 if is_good else 0
         self.stale_cycles = 0 if is_good else self.stale_cycles + 1
         reset = False
-        if self.mode is Mode.INIT:
+        if self.mode is _MODE_INIT:
             if self.good_streak >= p.init_good_cycles:
-                self.mode = Mode.ACTIVE  # the estimator ran during INIT: nothing to forget
-        elif self.mode in (Mode.ACTIVE, Mode.DEGRADED):
-            if reading_fault in _IMMEDIATE_SAFE or self.stale_cycles > p.stale_limit_cycles:
+                self.mode = _MODE_ACTIVE  # the estimator ran during INIT: nothing to forget
+        elif self.mode is _MODE_ACTIVE or self.mode is _MODE_DEGRADED:
+            if (reading_fault is _FAULT_IMPLAUSIBLE or reading_fault is _FAULT_INTERNAL
+                    or self.stale_cycles > p.stale_limit_cycles):  # _IMMEDIATE_SAFE, unrolled
                 self._enter_safe(reading_fault)
             elif is_good:
-                self.mode = Mode.ACTIVE
-                self.fault = FaultCode.NONE
+                self.mode = _MODE_ACTIVE
+                self.fault = _FAULT_NONE
             else:
-                self.mode = Mode.DEGRADED
-                self.fault = reading_fault if reading_fault is not FaultCode.NONE else (
-                    FaultCode.SENSOR_STALE)
-        elif (self.mode is Mode.SAFE and not self.is_latched
+                self.mode = _MODE_DEGRADED
+                self.fault = reading_fault if reading_fault is not _FAULT_NONE else (
+                    _FAULT_SENSOR_STALE)
+        elif (self.mode is _MODE_SAFE and not self.is_latched
               and self.good_streak >= p.recover_good_cycles):
-            self.mode, reset = Mode.ACTIVE, True
-            self.fault = FaultCode.NONE
+            self.mode, reset = _MODE_ACTIVE, True
+            self.fault = _FAULT_NONE
         if self.mode is not before:
             self.transitions += 1
-        use_controller = self.mode in (Mode.ACTIVE, Mode.DEGRADED)
+        use_controller = self.mode is _MODE_ACTIVE or self.mode is _MODE_DEGRADED
         # the ramp-in counts this cycle before the law reads `authority`: the first cycle in
         # control runs with 1/ramp_in_cycles; any cycle outside control starts it again
         self.cycles_in_control = self.cycles_in_control + 1 if use_controller else 0
@@ -249,14 +272,14 @@ class SafetyMonitor:
     def decide_internal_fault(self) -> SafetyDecision:
         """The law failed this cycle (raised, or returned a non-finite command): SAFE now,
         whatever `decide` said, with FaultCode.INTERNAL; recovery as from any SAFE."""
-        if self.mode is not Mode.SAFE:
+        if self.mode is not _MODE_SAFE:
             self.transitions += 1
-            self._enter_safe(FaultCode.INTERNAL)
+            self._enter_safe(_FAULT_INTERNAL)
         self.good_streak = 0
         return SafetyDecision(self.mode, self.fault, False, False)
 
     def _enter_safe(self, reading_fault: FaultCode) -> None:
-        self.mode = Mode.SAFE
+        self.mode = _MODE_SAFE
         self.safe_entries += 1
         if reading_fault in _IMMEDIATE_SAFE:
             p = self.params
@@ -266,8 +289,8 @@ class SafetyMonitor:
             if len(self._hard_entries) >= p.latch_after_entries:
                 self.is_latched = True
         self.spool_mismatch_cycles = 0
-        self.fault = reading_fault if reading_fault is not FaultCode.NONE else (
-            FaultCode.SENSOR_STALE)
+        self.fault = reading_fault if reading_fault is not _FAULT_NONE else (
+            _FAULT_SENSOR_STALE)
 
     def limit(self, wanted_m: float, decision: SafetyDecision, dt_s: float) -> float:
         """The command actually sent [m]: towards the law's `wanted_m` in control (at most

@@ -104,6 +104,12 @@ class LayerKind(Enum):
     TIME_VARYING = "time_varying"  # k_bar sat(s/phi), phi by eq. 21/22: the paper's "QFT"
 
 
+# (this module's own enum, as constants for the cycle: see the note above)
+_LAYER_FIXED = LayerKind.FIXED
+_LAYER_SIGN = LayerKind.SIGN
+_LAYER_TIME_VARYING = LayerKind.TIME_VARYING
+
+
 @dataclass(frozen=True, slots=True)
 class BoundaryLayer:
     """Boundary-layer settings.
@@ -126,7 +132,7 @@ class BoundaryLayer:
     def __post_init__(self) -> None:
         if self.phi_initial is not None:
             require_finite_positive("phi_initial", self.phi_initial)
-        if self.kind is LayerKind.FIXED:
+        if self.kind is _LAYER_FIXED:
             require(self.phi_initial is not None, "phi_initial", "given for a fixed layer", None)
         if self.beta_d is not None:
             require_finite("beta_d", self.beta_d)
@@ -355,11 +361,11 @@ class SlidingModeLaw:
         self.model = model
         self.masses = masses
         self.gains = gains or SlidingGains()
-        self.layer = layer or BoundaryLayer(kind=LayerKind.SIGN)
+        self.layer = layer or BoundaryLayer(kind=_LAYER_SIGN)
         self.beta = masses.beta
         self.b_es = masses.b_es
         self.beta_d = self.layer.beta_d if self.layer.beta_d is not None else self.beta
-        if self.layer.kind is LayerKind.TIME_VARYING and layer_slope(
+        if self.layer.kind is _LAYER_TIME_VARYING and layer_slope(
             self.gains.lambda_per_s, self.gains.alpha_per_s, self.beta_d
         ) <= 0.0:
             raise ConfigError(
@@ -405,11 +411,11 @@ class SlidingModeLaw:
         kind = self._kind
         k_d = 0.0
         phi_dot = 0.0
-        if kind is LayerKind.SIGN:
+        if kind is _LAYER_SIGN:
             k_bar = k
             phi = 0.0
             switching = k * sign(s)
-        elif kind is LayerKind.FIXED:
+        elif kind is _LAYER_FIXED:
             assert self.phi is not None
             phi = self.phi
             k_bar = k

@@ -95,7 +95,16 @@ class E2EStatus(enum.Enum):
     @property
     def is_data_usable(self) -> bool:
         """True for outcomes whose data may be applied (OK, OK_SOME_LOST)."""
-        return self in (E2EStatus.OK, E2EStatus.OK_SOME_LOST)
+        return self in (_E2E_OK, _E2E_OK_SOME_LOST)
+
+
+# (this module's own enum, as constants for the cycle: see the note above)
+_E2E_NO_NEW_DATA = E2EStatus.NO_NEW_DATA
+_E2E_OK = E2EStatus.OK
+_E2E_OK_SOME_LOST = E2EStatus.OK_SOME_LOST
+_E2E_REPEATED = E2EStatus.REPEATED
+_E2E_WRONG_CRC = E2EStatus.WRONG_CRC
+_E2E_WRONG_SEQUENCE = E2EStatus.WRONG_SEQUENCE
 
 
 class E2EReceiver:
@@ -160,27 +169,27 @@ class E2EReceiver:
         """The outcome of one received frame's `counter` (0..14) given whether its CRC matched;
         OK and OK_SOME_LOST accept it (the caller may apply its data)."""
         if not crc_ok or not 0 <= counter <= COUNTER_MAX:
-            self.last_status = E2EStatus.WRONG_CRC
-            return E2EStatus.WRONG_CRC
+            self.last_status = _E2E_WRONG_CRC
+            return _E2E_WRONG_CRC
         if self._waiting_for_first:
             self._waiting_for_first = False
-            return self._accept(counter, E2EStatus.OK, 0)
+            return self._accept(counter, _E2E_OK, 0)
         delta = (counter - self._last_counter) % COUNTER_MODULUS
         if self._allowed_delta >= COUNTER_MODULUS:  # the counter has wrapped in the silence
-            return self._accept(counter, E2EStatus.OK_SOME_LOST, 0)
+            return self._accept(counter, _E2E_OK_SOME_LOST, 0)
         if delta == 0:
-            self.last_status = E2EStatus.REPEATED
-            return E2EStatus.REPEATED
+            self.last_status = _E2E_REPEATED
+            return _E2E_REPEATED
         if delta == 1:
-            return self._accept(counter, E2EStatus.OK, 0)
+            return self._accept(counter, _E2E_OK, 0)
         if delta <= self._allowed_delta:
-            return self._accept(counter, E2EStatus.OK_SOME_LOST, delta - 1)
+            return self._accept(counter, _E2E_OK_SOME_LOST, delta - 1)
         candidate = self._candidate
         if candidate is not None and (counter - candidate) % COUNTER_MODULUS == 1:
-            return self._accept(counter, E2EStatus.OK_SOME_LOST, delta - 1)  # resynchronised
+            return self._accept(counter, _E2E_OK_SOME_LOST, delta - 1)  # resynchronised
         self._candidate = counter
-        self.last_status = E2EStatus.WRONG_SEQUENCE
-        return E2EStatus.WRONG_SEQUENCE
+        self.last_status = _E2E_WRONG_SEQUENCE
+        return _E2E_WRONG_SEQUENCE
 
     def end_period(self) -> E2EStatus | None:
         """Call once per control period: NO_NEW_DATA (and the window widened by one) when the
@@ -190,8 +199,8 @@ class E2EReceiver:
             return None
         if not self._waiting_for_first:
             self._allowed_delta = min(self._allowed_delta + 1, COUNTER_MODULUS)
-        self.last_status = E2EStatus.NO_NEW_DATA
-        return E2EStatus.NO_NEW_DATA
+        self.last_status = _E2E_NO_NEW_DATA
+        return _E2E_NO_NEW_DATA
 
     def _accept(self, counter: int, status: E2EStatus, lost: int) -> E2EStatus:
         self._last_counter = counter

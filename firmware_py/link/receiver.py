@@ -34,6 +34,16 @@ from firmware_py.link.compiled import MessagePlan
 from firmware_py.link.e2e import E2EReceiver, E2EStatus
 from firmware_py.link.transport import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
 
+# Enum members as module constants for the cycle: in Python 3.11 `Mode.ACTIVE` costs a
+# metaclass __getattr__ dispatch (~180 ns, ten times a global's lookup) every time.
+_E2E_OK = E2EStatus.OK
+_E2E_OK_SOME_LOST = E2EStatus.OK_SOME_LOST
+_E2E_REPEATED = E2EStatus.REPEATED
+_FAULT_BAD_COUNTER = FaultCode.BAD_COUNTER
+_FAULT_BAD_CRC = FaultCode.BAD_CRC
+_FAULT_NONE = FaultCode.NONE
+_FAULT_OUT_OF_RANGE = FaultCode.OUT_OF_RANGE
+
 SPOOL_CMD = "SEAT_SPOOL_CMD"
 SENSORS_A = "SEAT_SENSORS_A"
 SENSORS_B = "SEAT_SENSORS_B"
@@ -76,7 +86,7 @@ class FrameReceiver:
         # per identifier: (plan, its E2E receiver, its name)
         self._rx = {plans[n].frame_id: (plans[n], E2EReceiver(max_delta_counter), n)
                     for n in names}
-        self.fault = FaultCode.NONE  # why the last sensor frame was refused, since take()
+        self.fault = _FAULT_NONE  # why the last sensor frame was refused, since take()
 
     def e2e(self, name: str) -> E2EReceiver:
         """The E2E receiver of received message `name`."""
@@ -103,27 +113,35 @@ class FrameReceiver:
         plan, e2e, name = entry
         if len(data) != plan.length:
             c["rx_rejected_wrong_length"] += 1
-            self._refused(name, FaultCode.BAD_CRC)
+            self._refused(name, _FAULT_BAD_CRC)
             return None
         if not plan.crc_ok(data):
             c["rx_rejected_wrong_crc"] += 1
             c["rx_e2e_wrong_crc"] += 1
-            self._refused(name, FaultCode.BAD_CRC)
+            self._refused(name, _FAULT_BAD_CRC)
             return None
         counter = data[1] & 0x0F
         if counter > 14:
             c["rx_rejected_bad_counter"] += 1
-            self._refused(name, FaultCode.BAD_CRC)
+            self._refused(name, _FAULT_BAD_CRC)
             return None
         values = plan.decode(data)
         status = e2e.check(counter, True)
-        c[_E2E_KEY[status]] += 1
+        # counted by `is` (an enum's hash runs Python code): OK first, it is the common case
+        if status is _E2E_OK:
+            c["rx_e2e_ok"] += 1
+        elif status is _E2E_OK_SOME_LOST:
+            c["rx_e2e_ok_some_lost"] += 1
+        elif status is _E2E_REPEATED:
+            c["rx_e2e_repeated"] += 1
+        else:
+            c["rx_e2e_wrong_sequence"] += 1
         if values is None:
             c["rx_rejected_out_of_range"] += 1
-            self._refused(name, FaultCode.OUT_OF_RANGE)
+            self._refused(name, _FAULT_OUT_OF_RANGE)
             return None
-        if status is not E2EStatus.OK and status is not E2EStatus.OK_SOME_LOST:
-            self._refused(name, FaultCode.BAD_COUNTER)
+        if status is not _E2E_OK and status is not _E2E_OK_SOME_LOST:
+            self._refused(name, _FAULT_BAD_COUNTER)
             return None
         c["rx_ok"] += 1
         return name, values
@@ -141,7 +159,6 @@ class FrameReceiver:
                 c["rx_e2e_no_new_data"] += 1
 
 
-_E2E_KEY = {s: f"rx_e2e_{s.value}" for s in E2EStatus}
 
 
 class EcuReceiver(FrameReceiver):
@@ -200,7 +217,7 @@ class EcuReceiver(FrameReceiver):
         """The cycle's input: the newest reading (or None) and why frames were refused since
         the last take; ends the control period for the sensor messages' E2E windows."""
         reading, self.reading = self.reading, None
-        fault, self.fault = self.fault, FaultCode.NONE
+        fault, self.fault = self.fault, _FAULT_NONE
         self.end_period((SENSORS_A, SENSORS_B))
         return reading, fault
 

@@ -37,6 +37,11 @@ from firmware_py.app import ControllerApp, CycleOutput
 from firmware_py.core.signals import FaultCode, Mode, SensorReading
 from firmware_py.runtime.timing import CONTROL_PERIOD_NS, RateKeeper
 
+# Enum members as module constants for the cycle: in Python 3.11 `Mode.ACTIVE` costs a
+# metaclass __getattr__ dispatch (~180 ns, ten times a global's lookup) every time.
+_FAULT_INTERNAL = FaultCode.INTERNAL
+_MODE_SAFE = Mode.SAFE
+
 MAX_RECORDED_CYCLES = 1 << 22  # ~70 min at 1 kHz, preallocated (32 MiB for the five arrays)
 GRID_READINGS = 200  # readings observed to place the deadline grid on the plant's (align)
 GRID_QUANTILE = 0.95  # ... after this fraction of their arrivals
@@ -116,7 +121,7 @@ class Cycle:
             phi, s = (d.phi, d.s) if d is not None else (0.0, 0.0)
             self.link.send_status(out.mode, out.fault, phi, s, self.overruns())
             if self.watchdog is not None and not (
-                    out.mode is Mode.SAFE and out.fault is FaultCode.INTERNAL):
+                    out.mode is _MODE_SAFE and out.fault is _FAULT_INTERNAL):
                 # fed only while the law is sound: a SAFE for an INTERNAL fault starves it,
                 # so systemd restarts the process; a SAFE for the bus or a sensor does not (a
                 # restart cannot mend the wiring, and the loop is doing its job)
