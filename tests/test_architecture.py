@@ -20,7 +20,7 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -75,14 +75,12 @@ def in_room(module: str, room: str) -> bool:
     return module == room or module.startswith(room + ".")
 
 
-def violations(room: str, allowed: object) -> list[str]:
+def violations(room: str, allowed: Callable[[str], bool]) -> list[str]:
     """`file:line imports module` for each import of a module in `room` that `allowed` (a
     predicate on the imported module's name) refuses."""
-    assert callable(allowed)
-    found = [f"{MODULES[m].relative_to(REPO)}:{line} imports {target}"
-             for m in sorted(MODULES) if in_room(m, room)
-             for line, target in imports_of(MODULES[m]) if not allowed(target)]
-    return found
+    return [f"{MODULES[m].relative_to(REPO)}:{line} imports {target}"
+            for m in sorted(MODULES) if in_room(m, room)
+            for line, target in imports_of(MODULES[m]) if not allowed(target)]
 
 
 def _core_allowed(target: str) -> bool:
@@ -133,7 +131,7 @@ def test_one_importer_of_each_bus_library(library: str, home: str) -> None:
 
 def test_the_graph_sees_relative_function_level_and_submodule_imports() -> None:
     """The reader itself: the imports it must not miss are there."""
-    codec = dict((t, n) for n, t in imports_of(MODULES["firmware_py.link.codec"]))
+    codec = {t for _, t in imports_of(MODULES["firmware_py.link.codec"])}
     assert "firmware_py.link.e2e" in codec  # `from .e2e import ...`
     node = {t for _, t in imports_of(MODULES["firmware_py.link.node"])}
     assert "firmware_py.link.canlink" in node  # inside a function
