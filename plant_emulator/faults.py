@@ -80,10 +80,6 @@ class FaultInjector:
     def _count(self, key: str) -> None:
         self.counts[key] = self.counts.get(key, 0) + 1
 
-    @property
-    def is_active(self) -> bool:
-        return self.describe() != {}
-
     def describe(self) -> dict[str, object]:
         d = {k: v for k, v in dataclasses.asdict(self).items()
              if k not in ("seed", "counts") and v not in (0.0, None)}
@@ -92,10 +88,6 @@ class FaultInjector:
         if self.counts:
             d["injected"] = dict(self.counts)
         return d
-
-    def expects_silence(self, step: int) -> bool:
-        """True at a step where the plant sends nothing (so no answer is expected)."""
-        return self._in(self.silence, step) or self._in(self.drop_burst, step)
 
     @staticmethod
     def _in(span: tuple[int, int] | None, step: int) -> bool:

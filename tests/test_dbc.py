@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -10,8 +9,7 @@ import cantools
 import pytest
 
 from firmware_py.core.signals import FaultCode, Mode
-from firmware_py.link import codec as frames
-from firmware_py.link.codec import load_database, worst_case_frame_bits
+from firmware_py.link.codec import load_database
 
 REPO = Path(__file__).resolve().parents[1]
 DBC = REPO / "dbc" / "seat.dbc"
@@ -115,20 +113,37 @@ def test_standard_section_order() -> None:
         assert last_of[before] < first[order.index(after)], f"{before} after {after}"
 
 
-# Classic CAN, 11-bit identifier: 47 + 8*DLC bits on the wire (with the 3-bit interframe
-# space), plus worst-case stuffing floor((34 + 8*DLC - 1) / 4): 135 bits for DLC 8.
+# --- bus load -----------------------------------------------------------------------------------
+def worst_case_frame_bits(dlc: int) -> int:
+    """Bits on the wire of a classic CAN frame with an 11-bit id, worst-case bit stuffing.
+
+    47 + 8*DLC bits (SOF, id, RTR, IDE, r0, DLC, data, CRC, delimiters, ACK, EOF, 3 bits of
+    interframe space) plus floor((34 + 8*DLC - 1) / 4) stuff bits: 34 + 8*DLC bits are
+    stuffable (SOF to the end of the CRC), and in the worst case every 4th after the first
+    is a stuff bit.
+    """
+    assert 0 <= dlc <= 8, dlc
+    return 47 + 8 * dlc + (34 + 8 * dlc - 1) // 4
+
+
+def worst_case_bus_load(db: Any, bitrate_bps: float) -> float:
+    """Fraction of a classic CAN bus at `bitrate_bps` used by every message of `db` sent at its
+    GenMsgCycleTime, with worst-case bit stuffing (docs/CAN.md, "Bus load")."""
+    bits_per_s = 0.0
+    for message in db.messages:
+        assert message.cycle_time, f"{message.name}: GenMsgCycleTime must be set"
+        bits_per_s += worst_case_frame_bits(message.length) * 1000.0 / message.cycle_time
+    return bits_per_s / bitrate_bps
+
+
+# The frame lengths worked by hand: 55 bits for DLC 0, 65 for DLC 1, 135 for DLC 8.
 @pytest.mark.parametrize(("dlc", "bits"), [(0, 55), (1, 65), (8, 135)])
 def test_worst_case_frame_bits(dlc: int, bits: int) -> None:
-    assert worst_case_frame_bits(dlc) == 47 + 8 * dlc + math.floor((34 + 8 * dlc - 1) / 4) == bits
+    assert worst_case_frame_bits(dlc) == bits
 
 
 def test_worst_case_bus_load_at_most_half_of_1_mbit(db: Any) -> None:
-    bitrate = 1_000_000
-    by_hand = sum(
-        (47 + 8 * m.length + (34 + 8 * m.length - 1) // 4) * (1000 / m.cycle_time)
-        for m in db.messages) / bitrate
-    load = frames.worst_case_bus_load(db, bitrate)
-    assert load == pytest.approx(by_hand)
+    load = worst_case_bus_load(db, db.dbc.attributes["Baudrate"].value)  # the DBC's 1 Mbit/s
     # 3 x 135 bit at 1 kHz + 135 bit at 100 Hz + 135 bit at 10 Hz = 419.85 kbit/s
     assert load == pytest.approx(0.41985)
     assert load <= 0.50

@@ -22,7 +22,6 @@ from firmware_py.link.codec import (
     FrameEncodeError,
     RejectedFrame,
     RejectReason,
-    SensorAssembler,
     load_database,
 )
 from firmware_py.link.e2e import e2e_p1_crc
@@ -300,27 +299,6 @@ def test_sensors_of_different_steps_do_not_pair() -> None:
     assert frames.decode_sensors(_decoded(*a), _decoded(*b)) is None
     with pytest.raises(TypeError):
         frames.decode_sensors(_decoded(*b), _decoded(*a))  # arguments swapped: a caller bug
-
-
-def test_assembler_pairs_in_either_order_and_counts_drops() -> None:
-    def step_frames(step: int) -> list[DecodedFrame]:
-        return [_decoded(*f) for f in CODEC.encode_sensors(MEAS, step=step, counter=step % 15)]
-
-    asm = SensorAssembler()
-    a1, b1 = step_frames(1)
-    assert asm.push(a1) is None
-    reading = asm.push(b1)
-    assert reading is not None and reading.step == 1
-    a2, b2 = step_frames(2)
-    assert asm.push(b2) is None  # B first
-    reading = asm.push(a2)
-    assert reading is not None and reading.step == 2
-    a3, _ = step_frames(3)
-    a4, b4 = step_frames(4)
-    assert asm.push(a3) is None  # B of step 3 lost
-    assert asm.push_all([a4, b4]) is not None and asm.unpaired == 1
-    cmd = _decoded(*CODEC.encode_command(0.0, Mode.INIT, echo_step=0, counter=0))
-    assert asm.push(cmd) is None
 
 
 # --- command, status, sync --------------------------------------------------------------------

@@ -164,7 +164,7 @@ def test_lost_frames_widen_the_window_per_empty_cycle(empty_cycles: int) -> None
     assert rx.counts["rx_e2e_ok_some_lost"] == 2
 
 
-def test_sensor_frames_pair_in_either_order_and_sync_is_read() -> None:
+def test_sensor_frames_pair_in_either_order_count_drops_and_sync_is_read() -> None:
     rx = EcuReceiver(PLANS)
     a, b = frames_for(7)
     rx.feed(b[0], 0, b[1], 0)  # B first
@@ -175,8 +175,13 @@ def test_sensor_frames_pair_in_either_order_and_sync_is_read() -> None:
     assert _close_to(reading.measurements, meas_for(7))
     a2, b2 = frames_for(8)
     rx.feed(a2[0], 0, a2[1], 0)
-    rx.feed(frames_for(9)[1][0], 0, frames_for(9)[1][1], 0)  # B of another step: waits
-    assert rx.reading is None
+    a9, b9 = frames_for(9)
+    rx.feed(b9[0], 0, b9[1], 0)  # B of another step: waits
+    assert rx.reading is None and rx.unpaired == 0
+    assert rx.feed(a9[0], 0, a9[1], 0)  # A of 9 replaces A of 8 (whose B was lost): a pair
+    assert rx.unpaired == 1
+    reading, _ = rx.take()
+    assert reading is not None and reading.step == 9
     sync = SYNC.encode(Lockstep=1, Running=0, ScenarioCode=3, RunId=4242, StepPeriod=0.001,
                        counter=0)
     rx.feed(SYNC.frame_id, 0, sync, 0)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import enum
 import importlib.resources
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -620,77 +620,3 @@ def decode_sync(frame: DecodedFrame) -> SyncFrame:
     return SyncFrame(run_id=int(s["RunId"]), is_lockstep=bool(s["Lockstep"]),
                      is_running=bool(s["Running"]), scenario_code=int(s["ScenarioCode"]),
                      step_period_s=float(s["StepPeriod"]), counter=frame.counter)
-
-
-class SensorAssembler:
-    """Pairs SEAT_SENSORS_A and SEAT_SENSORS_B frames, in whichever order they arrive.
-
-    `push` keeps the latest A and the latest B; when the two are of the same step it returns
-    the `SensorReading` and forgets both. While they are of different steps it waits: each
-    kind is replaced by its next frame, and `unpaired` counts the frames dropped so. Pure.
-    """
-
-    __slots__ = ("_a", "_b", "unpaired")
-
-    def __init__(self) -> None:
-        self._a: DecodedFrame | None = None
-        self._b: DecodedFrame | None = None
-        self.unpaired = 0
-
-    def push(self, frame: DecodedFrame) -> SensorReading | None:
-        """Offer one decoded frame; other messages are ignored (returns None)."""
-        if frame.name == SENSORS_A:
-            if self._a is not None:
-                self.unpaired += 1
-            self._a = frame
-        elif frame.name == SENSORS_B:
-            if self._b is not None:
-                self.unpaired += 1
-            self._b = frame
-        else:
-            return None
-        if self._a is None or self._b is None:
-            return None
-        reading = decode_sensors(self._a, self._b)
-        if reading is not None:
-            self._a = self._b = None
-        return reading
-
-    def push_all(self, frames: Iterable[DecodedFrame]) -> SensorReading | None:
-        """Offer frames in order; return the newest complete reading, if any."""
-        latest = None
-        for frame in frames:
-            reading = self.push(frame)
-            if reading is not None:
-                latest = reading
-        return latest
-
-
-# --- bus load ---------------------------------------------------------------------------------
-def worst_case_frame_bits(dlc: int) -> int:
-    """Bits on the wire of a classic CAN frame with an 11-bit id, worst-case bit stuffing.
-
-    47 + 8*DLC bits (SOF, id, RTR, IDE, r0, DLC, data, CRC, delimiters, ACK, EOF, 3 bits of
-    interframe space) plus floor((34 + 8*DLC - 1) / 4) stuff bits: 34 + 8*DLC bits are
-    stuffable (SOF to the end of the CRC), and in the worst case every 4th after the first
-    is a stuff bit.
-    """
-    if not 0 <= dlc <= 8:
-        raise ConfigError(f"dlc: must be in 0..8, got {dlc!r}")
-    return 47 + 8 * dlc + (34 + 8 * dlc - 1) // 4
-
-
-def worst_case_bus_load(db: cantools.database.can.Database,
-                        bitrate_bps: float = 1_000_000.0) -> float:
-    """Fraction of a classic CAN bus at `bitrate_bps` used by every message of `db` sent at its
-    GenMsgCycleTime, with worst-case bit stuffing.
-
-    Raises:
-        ConfigError: a message has no cycle time.
-    """
-    bits_per_s = 0.0
-    for message in db.messages:
-        if not message.cycle_time:
-            raise ConfigError(f"{message.name}: GenMsgCycleTime must be set")
-        bits_per_s += worst_case_frame_bits(message.length) * 1000.0 / message.cycle_time
-    return bits_per_s / bitrate_bps

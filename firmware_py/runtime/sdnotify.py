@@ -39,10 +39,6 @@ class Notifier:
         self.sent = 0
         self.dropped = 0
 
-    @property
-    def is_enabled(self) -> bool:
-        return self._sock is not None
-
     def _send(self, text: bytes, *, wait: bool) -> None:
         if self._sock is None or self._address is None:
             return
