@@ -48,12 +48,9 @@ from pathlib import Path
 from typing import Any
 
 from firmware_py.core.errors import HilError, UnavailableError
+from firmware_py.link.transport import NETNS_SETUP, NETNS_SETUP_SHELL
 from firmware_py.runtime.command import Terminated
 
-#: The private network namespace's set-up: loopback up, multicast on, the multicast range
-#: routed to it (python-can's udp_multicast needs a multicast route). The one copy.
-NETNS_SETUP = (("ip", "link", "set", "lo", "up"), ("ip", "link", "set", "lo", "multicast", "on"),
-               ("ip", "route", "add", "224.0.0.0/4", "dev", "lo"))
 NETNS_BUS = "udp_multicast:239.74.163.2"
 STOP_GRACE_S = 10.0
 
@@ -164,6 +161,12 @@ class PlanResult:
 def netns_prefix() -> list[str]:
     """`unshare -n` as root, `unshare -r -n` (a user namespace) otherwise."""
     return ["unshare", "-n"] if os.geteuid() == 0 else ["unshare", "-r", "-n"]
+
+
+def in_netns(command: str) -> list[str]:
+    """The argv that runs the shell `command` in a fresh private network namespace set up for
+    udp_multicast (`NETNS_SETUP`), for a caller that runs its own processes there."""
+    return [*netns_prefix(), "sh", "-c", f"{NETNS_SETUP_SHELL}; exec {command}"]
 
 
 def netns_unavailable_reason() -> str | None:

@@ -34,7 +34,7 @@ from firmware_py.link.node import (
 )
 from firmware_py.link.receiver import EcuReceiver
 from firmware_py.link.transport import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
-from plant_emulator.harness import netns_unavailable_reason
+from plant_emulator.harness import in_netns, netns_unavailable_reason
 
 REPO = Path(__file__).resolve().parents[1]
 PLANS = shipped_plans()
@@ -371,12 +371,9 @@ _NO_NETNS = netns_unavailable_reason()
 def test_lockstep_across_two_processes(plant_path: str, ecu_path: str) -> None:
     """Both paths speak the same wire format: a lean plant answered by a python-can ECU and
     the other way round, each value bit-identical, nothing refused."""
-    from plant_emulator.harness import netns_prefix
-
-    setup = "ip link set lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo; "
     me = Path(__file__).resolve()
-    cmd = setup + f"exec {sys.executable} {me} pair {PEER_STEPS} {plant_path} {ecu_path}"
-    done = subprocess.run([*netns_prefix(), "sh", "-c", cmd], capture_output=True, text=True,
+    cmd = f"{sys.executable} {me} pair {PEER_STEPS} {plant_path} {ecu_path}"
+    done = subprocess.run(in_netns(cmd), capture_output=True, text=True,
                           timeout=90, cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])

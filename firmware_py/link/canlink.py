@@ -40,6 +40,7 @@ from firmware_py.link.transport import (
     FLAG_EXTENDED,
     FLAG_FD,
     FLAG_REMOTE,
+    NETNS_HINT,
     TX_ERROR,
     TX_OK,
     TX_QUEUE_FULL,
@@ -50,8 +51,6 @@ from firmware_py.link.transport import (
 UDP_MULTICAST_DEFAULT_GROUP = "239.74.163.2"
 UDP_MULTICAST_DEFAULT_PORT = 43113
 
-_NETNS_HINT = ("inside a private network namespace run `ip link set lo up; ip link set lo "
-               "multicast on; ip route add 224.0.0.0/4 dev lo` first")
 _NO_SOCKETCAN_HINT = ("this kernel has no SocketCAN; run under scripts/vcan-vm or use "
                       "udp_multicast in a network namespace (unshare -n)")
 
@@ -118,7 +117,7 @@ def _os_error_hint(err: OSError, interface: str | None, channel: object) -> str:
     if code == errno.EAFNOSUPPORT:
         return f"errno 97 (address family not supported): {_NO_SOCKETCAN_HINT}"
     if code == errno.ENODEV and interface == "udp_multicast":
-        return f"errno 19 (no such device): no multicast route; {_NETNS_HINT}"
+        return f"errno 19 (no such device): no multicast route; {NETNS_HINT}"
     if code == errno.ENODEV:
         return (f"errno 19 (no such device): create it, e.g. `ip link add dev {channel} type "
                 f"vcan && ip link set up {channel}`")

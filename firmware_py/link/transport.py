@@ -64,6 +64,14 @@ SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 _TIMESPEC = struct.Struct("@ll")
 RX_BUFFER_BYTES = 4 << 20  # 1 s of 1 kHz x 5 frames at ~200 B of kernel overhead each
 
+#: A private network namespace's set-up for udp_multicast: loopback up, multicast on, the
+#: multicast range routed to it (without a multicast route joining the group fails, ENODEV).
+#: The one copy: the HIL harness runs it, the tests' namespaces run it, the errors quote it.
+NETNS_SETUP = (("ip", "link", "set", "lo", "up"), ("ip", "link", "set", "lo", "multicast", "on"),
+               ("ip", "route", "add", "224.0.0.0/4", "dev", "lo"))
+NETNS_SETUP_SHELL = "; ".join(" ".join(cmd) for cmd in NETNS_SETUP)
+NETNS_HINT = f"inside a private network namespace run `{NETNS_SETUP_SHELL}` first"
+
 
 def _monotonic_offset_ns() -> int:
     """CLOCK_REALTIME - CLOCK_MONOTONIC now: maps the kernel's receive stamps."""
@@ -360,9 +368,8 @@ class UdpMulticastTransport:
             sock.setblocking(False)
         except OSError as err:
             sock.close()
-            hint = ("no multicast route; inside a private network namespace run `ip link set "
-                    "lo up; ip link set lo multicast on; ip route add 224.0.0.0/4 dev lo` "
-                    "first") if err.errno == errno.ENODEV else f"errno {err.errno}: {err.strerror}"
+            hint = (f"no multicast route; {NETNS_HINT}" if err.errno == errno.ENODEV
+                    else f"errno {err.errno}: {err.strerror}")
             raise CanLinkError(f"CAN udp_multicast:{group}: {hint}") from err
         self._sock = sock
         self._dest = (group, port)
