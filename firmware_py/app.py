@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 from firmware_py.core.controllers import ControllerConfig, ControllerDiagnostics, SeatController
 from firmware_py.core.safety import SafetyMonitor, SafetyParams
-from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
+from firmware_py.core.signals import STEP_MODULUS, FaultCode, Measurements, Mode, SensorReading
 
 # Enum members as module constants for the cycle: in Python 3.11 `Mode.ACTIVE` costs a
 # metaclass __getattr__ dispatch (~180 ns, ten times a global's lookup) every time.
@@ -35,7 +35,6 @@ _FAULT_SENSOR_STALE = FaultCode.SENSOR_STALE
 _MODE_INIT = Mode.INIT
 _MODE_SAFE = Mode.SAFE
 
-STEP_MODULUS = 1 << 16  # PlantStep / EchoStep (dbc/seat.dbc) wrap here
 #: Consecutive plant steps of a new sequence (each the previous + 1, all refused as not newer)
 #: that replace the freshness reference while out of control: a restarted plant. Ten steps
 #: are 10 ms of a plant that is there, against the 6 ms that a stale stream takes to SAFE.

@@ -24,7 +24,7 @@ from firmware_py.core.controllers import (
 )
 from firmware_py.core.estimator import EstimatorParams
 from firmware_py.core.safety import SafetyParams
-from firmware_py.core.signals import SensorReading
+from firmware_py.core.signals import STEP_MODULUS, SensorReading
 from firmware_py.core.smc import MassBounds, SlidingGains
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 from plant_emulator.physics.cab import CabParams
@@ -162,7 +162,7 @@ def run_closed_loop(scenario: Scenario, kind: ControllerKind,
     force = np.full(n, np.nan)
     previous = 0.0
     for i in range(n):
-        out = app.cycle(SensorReading(plant_run.measure(), i % 65536))
+        out = app.cycle(SensorReading(plant_run.measure(), i % STEP_MODULUS))
         if out.diagnostics is not None:
             d = out.diagnostics
             s[i], phi[i], force[i] = d.s, d.phi, d.force_desired_n

@@ -23,6 +23,7 @@ import numpy as np
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.signals import Measurements
 from firmware_py.link.e2e import next_counter
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 SENSORS = Measurements._fields
 
@@ -111,7 +112,7 @@ class FaultInjector:
             meas = meas._replace(**{name: self._stuck_value})
         if self.drift is not None:
             name, rate = self.drift
-            meas = meas._replace(**{name: getattr(meas, name) + rate * step * 1e-3})
+            meas = meas._replace(**{name: getattr(meas, name) + rate * step * CONTROL_PERIOD_S})
         return meas
 
     def frames(self, frames: list[tuple[int, bytes]], step: int) -> list[tuple[int, bytes]]:

@@ -44,7 +44,12 @@ from firmware_py.runtime.command import (
     prepare_output_dir,
     run_command,
 )
-from firmware_py.runtime.timing import CONTROL_PERIOD_NS, PERCENTILES, percentiles
+from firmware_py.runtime.timing import (
+    CONTROL_PERIOD_NS,
+    PERCENTILE_KEYS,
+    PERCENTILES,
+    percentiles,
+)
 from plant_emulator.harness import (
     Start,
     Step,
@@ -75,7 +80,7 @@ def histogram_percentiles(counts: np.ndarray, overflows: int, max_us: float) -> 
         return {}
     cum = np.cumsum(counts)
     out: dict[str, float] = {}
-    for p, key in zip(PERCENTILES, ("p50", "p90", "p99", "p99_9"), strict=True):
+    for p, key in zip(PERCENTILES, PERCENTILE_KEYS, strict=True):
         rank = int(np.ceil(p / 100.0 * total))
         idx = int(np.searchsorted(cum, rank))
         out[key] = float(idx) if idx < counts.size else float(max_us)
@@ -101,7 +106,7 @@ def missed_deadlines(deadline_ns: np.ndarray, sent_ns: np.ndarray,
 def ratios(ours: dict[str, float], floor: dict[str, float]) -> dict[str, float | None]:
     """ours / floor per percentile (None where the floor is 0 or missing)."""
     out: dict[str, float | None] = {}
-    for k in ("p50", "p90", "p99", "p99_9", "max"):
+    for k in (*PERCENTILE_KEYS, "max"):
         if k in ours and k in floor:
             out[k] = ours[k] / floor[k] if floor[k] > 0 else None
     return out

@@ -7,18 +7,17 @@ integrated by RK4 at 10 substeps per period with the force held over each period
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from firmware_py.core.controllers import SineReference
 from firmware_py.core.errors import require, require_finite, require_finite_positive
 from firmware_py.core.smc import (
     BoundaryLayer,
     LayerKind,
     LinearSpringModel,
     MassBounds,
-    Reference,
     SlidingGains,
     SlidingModeLaw,
 )
@@ -67,11 +66,9 @@ class PaperCase:
             sprung_estimate_rule=self.sprung_estimate_rule,
         )
 
-    def reference(self, t: float) -> Reference:
-        """x_hd = B sin(omega_d t) and its derivatives."""
-        w = 2.0 * math.pi * self.desired_frequency_hz
-        b = self.desired_amplitude_m
-        return Reference(b * math.sin(w * t), b * w * math.cos(w * t), -b * w * w * math.sin(w * t))
+    def reference(self) -> SineReference:
+        """x_hd = B sin(omega_d t): the firmware's own sine reference, the paper's B and omega_d."""
+        return SineReference(self.desired_amplitude_m, self.desired_frequency_hz)
 
 
 @dataclass
@@ -104,9 +101,10 @@ def simulate(case: PaperCase, kind: LayerKind) -> Trace:
     base = base_motion_grid(PaperSineRoad(amplitude_m=case.base_amplitude_m).motion, n,
                             case.period_s, case.substeps)
     x = (case.initial_position_m, case.initial_velocity_mps)
+    reference = case.reference()
     for i in range(n):
         t = i * case.period_s
-        ref = case.reference(t)
+        ref = reference.at(t)
         force, diag = law.step(x[0], x[1], ref, case.period_s)
         out["t"][i], out["x"][i], out["xd"][i], out["u"][i] = t, x[0], ref.position_m, force
         out["s"][i], out["phi"][i], out["k"][i], out["kb"][i] = diag.s, diag.phi, diag.k, diag.k_bar

@@ -9,11 +9,11 @@ run of the same scenario step the same code with the same numbers.
 from __future__ import annotations
 
 import argparse
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from firmware_py.core.controllers import SineReference
 from firmware_py.core.errors import require, require_finite_positive
 from firmware_py.core.signals import Measurements, Mode
 from firmware_py.fieldlog import comfort
@@ -223,8 +223,10 @@ class PlantRun:
         self.step_index = 0
         self.endstop_hits = 0
         self.tyre_liftoffs = 0
-        w = 2.0 * math.pi * 0.5
-        self._ref = (lambda tt: 0.05 * math.sin(w * tt)) if scenario.reference == "paper_sine" \
+        # the seat position the controller is asked for, logged beside the truth: the same
+        # reference object the closed loop gives its controller (closed_loop.controller_config)
+        sine = SineReference() if scenario.reference == "paper_sine" else None
+        self._ref = (lambda tt: sine.at(tt).position_m) if sine is not None \
             else (lambda tt: 0.0)
 
     @property

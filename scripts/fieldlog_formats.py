@@ -19,9 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from firmware_py.core.signals import Measurements
+from firmware_py.core.signals import STEP_MODULUS, Measurements
 from firmware_py.link.canlink import LOG_WRITE_FORMATS, mf4_available, open_log_writer, read_log
 from firmware_py.link.codec import FrameCodec, load_database
+from firmware_py.runtime.timing import CONTROL_PERIOD_S, CONTROL_RATE_HZ
 
 
 def traffic(steps: int) -> list[tuple[float, int, bytes]]:
@@ -29,13 +30,14 @@ def traffic(steps: int) -> list[tuple[float, int, bytes]]:
     out = []
     t0 = 1.7e9
     for k in range(steps):
-        t = t0 + k * 1e-3
-        m = Measurements(sprung_accel_mps2=math.sin(2 * math.pi * 2.0 * k / 1e3), roll_rad=0.001,
+        t = t0 + k * CONTROL_PERIOD_S
+        m = Measurements(sprung_accel_mps2=math.sin(2 * math.pi * 2.0 * k / CONTROL_RATE_HZ),
+                         roll_rad=0.001,
                          spool_position_m=1e-4, pressure_drop_pa=2e6,
-                         stroke_m=0.01 * math.sin(2 * math.pi * 1.5 * k / 1e3))
-        for i, (frame_id, data) in enumerate(codec.encode_sensors(m, k % 65536, k % 15)):
+                         stroke_m=0.01 * math.sin(2 * math.pi * 1.5 * k / CONTROL_RATE_HZ))
+        for i, (frame_id, data) in enumerate(codec.encode_sensors(m, k % STEP_MODULUS, k % 15)):
             out.append((t + i * 1e-4, frame_id, data))
-        out.append((t + 5e-4, *codec.encode_command(1e-4, 2, k % 65536, k % 15)))
+        out.append((t + 5e-4, *codec.encode_command(1e-4, 2, k % STEP_MODULUS, k % 15)))
         if k % 10 == 0:
             out.append((t + 6e-4, *codec.encode_status(2, 0, 0.1, 0.01, 0, k // 10 % 15)))
     return out

@@ -12,8 +12,9 @@ from hypothesis import strategies as st
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.estimator import Estimator, EstimatorParams
 from firmware_py.core.signals import Measurements
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
-DT = 1e-3
+DT = CONTROL_PERIOD_S  # one control cycle
 
 
 def _meas(accel: float, stroke: float = 0.0, roll: float = 0.0) -> Measurements:

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from hil_util import Sleep, Start, Wait, WaitLine, hil_skip_reason, run_hil
 
-from firmware_py.core.signals import Measurements
+from firmware_py.core.signals import STEP_MODULUS, Measurements
 from firmware_py.fieldlog import cli, comfort
 from firmware_py.fieldlog.record import Recorder, RecordSettings, RotatingLog
 from firmware_py.fieldlog.summarize import run_figures, summarize
@@ -49,7 +49,7 @@ def sensor_frames(n: int, accel_amp: float = 1.0, f_hz: float = 4.0,
         m = Measurements(sprung_accel_mps2=accel_amp * math.sin(phase), roll_rad=0.0,
                          spool_position_m=0.0, pressure_drop_pa=0.0,
                          stroke_m=stroke_amp_m * math.sin(phase + 0.5))
-        out.extend(CODEC.encode_sensors(m, k % 65536, k % 15))
+        out.extend(CODEC.encode_sensors(m, k % STEP_MODULUS, k % 15))
     return out
 
 

@@ -8,15 +8,15 @@ import pytest
 from test_safety import DT, SINE, P, active_bench, meas, reference_at_last_cycle, sine_bench
 
 from firmware_py.app import RESYNC_READINGS
-from firmware_py.core.signals import FaultCode, Mode, SensorReading
+from firmware_py.core.signals import STEP_MODULUS, FaultCode, Mode, SensorReading
 
 
 def test_frames_replayed_15_steps_later_are_refused_two_cycles_in_a_row() -> None:
     """The fuzzer's replay: a reading recorded 15 steps earlier has a matching 4-bit E2E
     counter again; replayed two cycles in a row, both are refused, neither is applied."""
     b = active_bench()
-    recorded = [SensorReading(meas(spool_m=b.last.spool_command_m), (b.step - 15 + i) % 65536)
-                for i in range(2)]
+    recorded = [SensorReading(meas(spool_m=b.last.spool_command_m),
+                              (b.step - 15 + i) % STEP_MODULUS) for i in range(2)]
     before = b.app._last_meas
     for r in recorded:
         b.last = b.app.cycle(r)
@@ -32,7 +32,7 @@ def test_in_control_an_old_sequence_is_never_adopted() -> None:
     b = active_bench()
     old = b.step - 1000
     for i in range(P.stale_limit_cycles + 1):
-        b.last = b.app.cycle(SensorReading(meas(), (old + i) % 65536))
+        b.last = b.app.cycle(SensorReading(meas(), (old + i) % STEP_MODULUS))
         b.step += 1
     assert b.mode is Mode.SAFE and b.app.counters.restarts == 0
 
@@ -71,7 +71,7 @@ def test_live_frames_keep_the_reference_while_replays_are_interleaved() -> None:
     b.stale(P.stale_limit_cycles + 1)
     old = b.step - 500
     for i in range(3 * RESYNC_READINGS):
-        b.last = b.app.cycle(SensorReading(meas(), (old + i) % 65536))
+        b.last = b.app.cycle(SensorReading(meas(), (old + i) % STEP_MODULUS))
         b.good()
     assert b.app.counters.restarts == 0
 
@@ -79,8 +79,8 @@ def test_live_frames_keep_the_reference_while_replays_are_interleaved() -> None:
 def test_refused_readings_are_answered_with_their_own_step() -> None:
     """Lockstep needs an answer for every complete reading, accepted or refused."""
     b = active_bench()
-    out = b.app.cycle(SensorReading(meas(), (b.step - 3) % 65536))
-    assert out.echo_step == (b.step - 3) % 65536 and out.fault is FaultCode.BAD_COUNTER
+    out = b.app.cycle(SensorReading(meas(), (b.step - 3) % STEP_MODULUS))
+    assert out.echo_step == (b.step - 3) % STEP_MODULUS and out.fault is FaultCode.BAD_COUNTER
 
 
 def test_reference_clock_restarts_with_the_plant() -> None:

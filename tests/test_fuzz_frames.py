@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from firmware_py.app import ControllerApp, CycleOutput
 from firmware_py.core.safety import SafetyParams
-from firmware_py.core.signals import Measurements, Mode, SensorReading
+from firmware_py.core.signals import STEP_MODULUS, Measurements, Mode, SensorReading
 from firmware_py.link.canlink import PythonCanTransport
 from firmware_py.link.codec import (
     SENSORS_A,
@@ -40,7 +40,7 @@ from firmware_py.runtime.timing import CONTROL_PERIOD_S
 CODEC = FrameCodec(load_database())
 ID_A, ID_B = CODEC.frame_id(SENSORS_A), CODEC.frame_id(SENSORS_B)
 P = SafetyParams()
-DT = 0.001
+DT = CONTROL_PERIOD_S  # one control cycle
 RAMP_STEP = P.ramp_rate_m_per_s * DT + 1e-12
 RAMP_CYCLES = math.ceil(P.spool_limit_m / (P.ramp_rate_m_per_s * DT) - 1e-9)
 
@@ -88,7 +88,7 @@ class Rig:
         m = Measurements(sprung_accel_mps2=0.5 * math.sin(0.0126 * k), roll_rad=0.0,
                          spool_position_m=cmd + 1e-6 * (k % 3 - 1),  # sensor noise > 1 LSB
                          pressure_drop_pa=1e5 + 2e3 * (k % 4), stroke_m=0.001 + 1e-5 * (k % 5))
-        frames = CODEC.encode_sensors(m, self.step % 65536, self.counter)
+        frames = CODEC.encode_sensors(m, self.step % STEP_MODULUS, self.counter)
         self.step += 1
         self.counter = (self.counter + 1) % 15
         return frames
@@ -243,7 +243,7 @@ def test_readings_with_nan_inf_and_wild_values_never_leave_the_limits(
         names = ("sprung_accel_mps2", "roll_rad", "spool_position_m", "pressure_drop_pa",
                  "stroke_m")
         m = base._replace(**{names[field]: value})
-        out = app.cycle(SensorReading(m, (i if step > 65535 else step) % 65536))
+        out = app.cycle(SensorReading(m, (i if step > 65535 else step) % STEP_MODULUS))
         check_output(out, before)
         before = out
 

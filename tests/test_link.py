@@ -21,8 +21,9 @@ import can
 import pytest
 
 from firmware_py.core.errors import CanLinkError, ConfigError, FrameEncodeError
-from firmware_py.core.signals import FaultCode, Measurements, Mode
+from firmware_py.core.signals import STEP_MODULUS, FaultCode, Measurements, Mode
 from firmware_py.link.canlink import PythonCanTransport, open_bus
+from firmware_py.link.codec import STEP_LOW_MODULUS
 from firmware_py.link.e2e import e2e_p1_crc
 from firmware_py.link.node import (
     EcuLink,
@@ -34,6 +35,7 @@ from firmware_py.link.node import (
 )
 from firmware_py.link.receiver import EcuReceiver
 from firmware_py.link.transport import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
 from plant_emulator.harness import in_netns, netns_unavailable_reason
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,8 +54,9 @@ def frames_for(step: int, counter: int | None = None) -> list[tuple[int, bytes]]
     c = step % 15 if counter is None else counter
     m = meas_for(step)
     return [(A.frame_id, A.encode(SprungAccel=m.sprung_accel_mps2, RollAngle=m.roll_rad,
-                                  PlantStep=step % 65536, counter=c)),
-            (B.frame_id, B.encode(PlantStepLow=step % 16, SpoolPosition=m.spool_position_m,
+                                  PlantStep=step % STEP_MODULUS, counter=c)),
+            (B.frame_id, B.encode(PlantStepLow=step % STEP_LOW_MODULUS,
+                                  SpoolPosition=m.spool_position_m,
                                   PressureDrop=m.pressure_drop_pa, Stroke=m.stroke_m,
                                   counter=c))]
 
@@ -182,8 +185,8 @@ def test_sensor_frames_pair_in_either_order_count_drops_and_sync_is_read() -> No
     assert rx.unpaired == 1
     reading, _ = rx.take()
     assert reading is not None and reading.step == 9
-    sync = SYNC.encode(Lockstep=1, Running=0, ScenarioCode=3, RunId=4242, StepPeriod=0.001,
-                       counter=0)
+    sync = SYNC.encode(Lockstep=1, Running=0, ScenarioCode=3, RunId=4242,
+                       StepPeriod=CONTROL_PERIOD_S, counter=0)
     rx.feed(SYNC.frame_id, 0, sync, 0)
     assert rx.run_id == 4242 and rx.plant_running is False
 
@@ -410,7 +413,7 @@ def _peer_main(argv: list[str]) -> int:
         deadline = time.monotonic() + 20.0
         while True:  # hello: until the ECU answers with a command
             link.send_sync(run_id=1, is_lockstep=True, is_running=True, scenario_code=0,
-                           step_period_s=0.001)
+                           step_period_s=CONTROL_PERIOD_S)
             if link.wait_command(0xFFFF, time.monotonic_ns() + 20_000_000):
                 break
             if time.monotonic() > deadline:
@@ -427,7 +430,7 @@ def _peer_main(argv: list[str]) -> int:
             mismatch += link.receiver.echo_step != step
         for _ in range(3):
             link.send_sync(run_id=1, is_lockstep=True, is_running=False, scenario_code=0,
-                           step_period_s=0.001)
+                           step_period_s=CONTROL_PERIOD_S)
         print(json.dumps({"answered": answered, "echo_mismatch": mismatch,
                           "counters": link.counters}))
         link.close()

@@ -11,11 +11,11 @@ from firmware_py.app import ControllerApp
 from firmware_py.core.controllers import ControllerConfig, SeatController, SineReference
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.safety import SafetyMonitor, SafetyParams
-from firmware_py.core.signals import FaultCode, Measurements, Mode, SensorReading
+from firmware_py.core.signals import STEP_MODULUS, FaultCode, Measurements, Mode, SensorReading
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 P = SafetyParams()
-DT = 0.001
+DT = CONTROL_PERIOD_S  # one control cycle
 
 
 def meas(spool_m: float = 0.0, stroke_m: float = 0.0, accel: float = 0.0,
@@ -39,12 +39,12 @@ class Bench:
             k = self.step  # sensor noise of a few LSB on every channel
             m = meas(spool_m=cmd + 1e-6 * (k % 3 - 1), accel=a, stroke_m=1e-5 * (k % 5),
                      pressure_pa=2e3 * (k % 4))
-            self.last = self.app.cycle(SensorReading(m, self.step % 65536))
+            self.last = self.app.cycle(SensorReading(m, self.step % STEP_MODULUS))
             self.step += 1
 
     def reading(self, m: Measurements, step: int | None = None) -> None:
         self.last = self.app.cycle(
-            SensorReading(m, (self.step if step is None else step) % 65536))
+            SensorReading(m, (self.step if step is None else step) % STEP_MODULUS))
         self.step += 1
 
     def stale(self, n: int = 1) -> None:

@@ -14,9 +14,10 @@ import pytest
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.safety import SafetyDecision, SafetyMonitor, SafetyParams
 from firmware_py.core.signals import FaultCode, Measurements, Mode
+from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 P = SafetyParams()
-DT = 0.001
+DT = CONTROL_PERIOD_S  # one control cycle
 DBC = cantools.database.load_file(Path(__file__).resolve().parents[1] / "dbc" / "seat.dbc")
 STROKE = DBC.get_message_by_name("SEAT_SENSORS_B").get_signal_by_name("Stroke")
 PRESSURE = DBC.get_message_by_name("SEAT_SENSORS_B").get_signal_by_name("PressureDrop")

@@ -28,11 +28,16 @@ class Command:
 
     spool_command_m: float
 
+#: The plant's step counter wraps here: PlantStep and EchoStep are 16 bits (dbc/seat.dbc). The
+#: one copy: the codec, the nodes, the app's freshness check and the simulation all wrap by it.
+STEP_MODULUS = 1 << 16
+
+
 class SensorReading(NamedTuple):
     """One plant step's measurements, from a paired SEAT_SENSORS_A + SEAT_SENSORS_B."""
 
     measurements: Measurements
-    step: int  # PlantStep of the A frame, 0..65535
+    step: int  # PlantStep of the A frame, 0..STEP_MODULUS - 1
 
 class Mode(enum.IntEnum):
     """Controller mode (SEAT_SPOOL_CMD.Mode, SEAT_CTRL_STATUS.Mode; the DBC value table)."""

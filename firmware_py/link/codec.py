@@ -30,7 +30,7 @@ import cantools
 import cantools.database
 
 from firmware_py.core.errors import ConfigError, FrameEncodeError
-from firmware_py.core.signals import Command, Measurements, SensorReading
+from firmware_py.core.signals import STEP_MODULUS, Command, Measurements, SensorReading
 
 from .e2e import COUNTER_MAX, E2E_SIGNALS, E2EStatus, e2e_p1_crc
 
@@ -48,8 +48,6 @@ PLANT_RX_NAMES = frozenset({SPOOL_CMD, CTRL_STATUS})
 CRC_SIGNAL = "CRC"
 COUNTER_SIGNAL = "Counter"
 
-#: Modulus of PlantStep / EchoStep (16-bit, wrapping).
-STEP_MODULUS = 1 << 16
 #: Modulus of SEAT_SENSORS_B.PlantStepLow (pairs B with the A of the same step).
 STEP_LOW_MODULUS = 1 << 4
 

@@ -18,8 +18,8 @@ import time
 from typing import Any
 
 from firmware_py.core.errors import ConfigError
-from firmware_py.core.signals import FaultCode, Measurements, SensorReading
-from firmware_py.link.codec import load_database, status_values
+from firmware_py.core.signals import STEP_MODULUS, FaultCode, Measurements, SensorReading
+from firmware_py.link.codec import STEP_LOW_MODULUS, load_database, status_values
 from firmware_py.link.compiled import MessagePlan, compile_database
 from firmware_py.link.e2e import COUNTER_MAX
 from firmware_py.link.receiver import (
@@ -184,7 +184,7 @@ class EcuLink(_Link):
     def send_command(self, spool_command_m: float, mode: int, echo_step: int) -> bool:
         """SEAT_SPOOL_CMD; a value outside the DBC raises FrameEncodeError (never sent)."""
         return self.send(self._cmd.frame_id, self._cmd.encode(
-            Mode=mode, SpoolCommand=spool_command_m, EchoStep=echo_step & 0xFFFF,
+            Mode=mode, SpoolCommand=spool_command_m, EchoStep=echo_step % STEP_MODULUS,
             counter=self.next_counter(SPOOL_CMD)))
 
     def send_status(self, mode: int, fault_code: int, boundary_layer: float,
@@ -211,8 +211,8 @@ class PlantLink(_Link):
         """SEAT_SENSORS_A then SEAT_SENSORS_B of plant step `step`, each value saturated at its
         DBC range as the sensor would (a non-finite value raises FrameEncodeError)."""
         a = self._a.encode_clamped(SprungAccel=meas.sprung_accel_mps2, RollAngle=meas.roll_rad,
-                                   PlantStep=step & 0xFFFF, counter=counter)
-        b = self._b.encode_clamped(PlantStepLow=step & 0xF,
+                                   PlantStep=step % STEP_MODULUS, counter=counter)
+        b = self._b.encode_clamped(PlantStepLow=step % STEP_LOW_MODULUS,
                                    SpoolPosition=meas.spool_position_m,
                                    PressureDrop=meas.pressure_drop_pa, Stroke=meas.stroke_m,
                                    counter=counter)
@@ -228,7 +228,7 @@ class PlantLink(_Link):
         """Read frames until a valid command echoing `echo_step` (mod 2^16) arrives (True) or
         CLOCK_MONOTONIC passes `until_ns`. Older commands on the way update `receiver`."""
         rx = self.receiver
-        want = echo_step & 0xFFFF
+        want = echo_step % STEP_MODULUS
         while True:
             remaining = (until_ns - time.monotonic_ns()) / 1e9
             if remaining <= 0.0:

@@ -30,6 +30,14 @@ from collections.abc import Iterable
 
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.signals import FaultCode, Measurements, SensorReading
+from firmware_py.link.codec import (
+    CTRL_STATUS,
+    HIL_SYNC,
+    SENSORS_A,
+    SENSORS_B,
+    SPOOL_CMD,
+    STEP_LOW_MODULUS,
+)
 from firmware_py.link.compiled import MessagePlan
 from firmware_py.link.e2e import E2EReceiver, E2EStatus
 from firmware_py.link.transport import FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
@@ -44,17 +52,10 @@ _FAULT_BAD_CRC = FaultCode.BAD_CRC
 _FAULT_NONE = FaultCode.NONE
 _FAULT_OUT_OF_RANGE = FaultCode.OUT_OF_RANGE
 
-SPOOL_CMD = "SEAT_SPOOL_CMD"
-SENSORS_A = "SEAT_SENSORS_A"
-SENSORS_B = "SEAT_SENSORS_B"
-CTRL_STATUS = "SEAT_CTRL_STATUS"
-HIL_SYNC = "SEAT_HIL_SYNC"
-
 REJECT_REASONS = ("unknown_id", "wrong_length", "wrong_crc", "bad_counter", "undecodable",
                   "out_of_range", "not_a_data_frame")
 _NOT_DATA = FLAG_REMOTE | FLAG_EXTENDED | FLAG_FD
 _SENSOR_NAMES = frozenset({SENSORS_A, SENSORS_B})
-STEP_LOW_MODULUS = 16
 
 
 def new_counters() -> dict[str, int]:

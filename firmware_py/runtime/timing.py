@@ -34,6 +34,7 @@ MCL_CURRENT = 1
 MCL_FUTURE = 2
 
 PERCENTILES = (50.0, 90.0, 99.0, 99.9)
+PERCENTILE_KEYS = ("p50", "p90", "p99", "p99_9")  # their names in every report
 
 
 def percentiles(values: object) -> dict[str, float]:
@@ -45,8 +46,8 @@ def percentiles(values: object) -> dict[str, float]:
     if a.size == 0:
         return {}
     q = np.percentile(a, PERCENTILES)
-    return {"p50": float(q[0]), "p90": float(q[1]), "p99": float(q[2]), "p99_9": float(q[3]),
-            "max": float(a.max()), "n": int(a.size)}
+    out = {key: float(v) for key, v in zip(PERCENTILE_KEYS, q, strict=True)}
+    return {**out, "max": float(a.max()), "n": int(a.size)}
 
 
 @dataclass
