@@ -4,10 +4,10 @@
   and runs one cycle per controller kind with python-can, cantools, sockets and file I/O made
   unavailable (a subprocess, so the blocks cannot leak into other tests);
 * the import direction between rooms, read from the source (every import statement, those
-  inside functions and `TYPE_CHECKING` blocks too): the core imports only itself and a few pure
-  standard modules; the link never imports the runtime, the app, the field logger or the plant;
-  the plant's physics imports of the project only itself and the firmware's core; the firmware
-  never imports the plant emulator;
+  inside functions and `TYPE_CHECKING` blocks too): the core, and the app that joins it to the
+  link, import only the core and a few pure standard modules; the link never imports the
+  runtime, the app, the field logger or the plant; the plant's physics imports of the project
+  only itself and the firmware's core; the firmware never imports the plant emulator;
 * one importer each of `can` (firmware_py/link/canlink.py) and `cantools`
   (firmware_py/link/codec.py) in the shipped packages and scripts.
 """
@@ -105,6 +105,7 @@ def _firmware_allowed(target: str) -> bool:
 
 RULES = {
     "core imports only the core and pure standard modules": ("firmware_py.core", _core_allowed),
+    "the app imports only the core": ("firmware_py.app", _core_allowed),
     "link imports neither runtime, app, fieldlog nor the plant": ("firmware_py.link",
                                                                    _link_allowed),
     "physics imports only physics and the firmware's core": ("plant_emulator.physics",
