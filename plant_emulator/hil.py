@@ -102,8 +102,8 @@ def hil_plan(args: argparse.Namespace, out: Path) -> list:
     """The processes of one seat-hil run, as a harness plan."""
     scale = timeout_scale()
     scenario = scenario_from_args(args)
-    ctrl = ["--mode", args.mode, "--config", str(out / "controller.toml")]
-    plant = ["--mode", args.mode, *scenario_arguments(scenario),
+    ctrl = ["--mode", args.mode, "--config", str(out / "controller.toml"), "--link", args.link]
+    plant = ["--mode", args.mode, "--link", args.link, *scenario_arguments(scenario),
              "--lockstep-timeout", str(5.0 * scale)]
     priority = args.priority
     if priority is None and args.mode == "realtime" and os.geteuid() == 0:
@@ -145,6 +145,7 @@ def make_report(bus: str, netns: bool, args: argparse.Namespace, out: Path,
     return {
         "bus": bus if not netns else f"{bus} (private network namespace)",
         "mode": args.mode,
+        "link": args.link,
         "controller": args.controller,
         "interrupted": result.interrupted,
         "scenario": {"road": scenario.road, "road_class": scenario.road_class,
@@ -207,7 +208,8 @@ def _run(args: argparse.Namespace) -> int:
     _plots(report, out, bus)
     lat = report["command_latency_us"]
     m = report["metrics"]
-    print(f"seat-hil: {report['bus']}, {report['mode']}, {report['steps']} steps, "
+    print(f"seat-hil: {report['bus']}, {report['mode']}, {args.link} link, "
+          f"{report['steps']} steps, "
           f"{report['frames_lost']} frames lost, overruns {report['overruns']}")
     if lat:
         print(f"  command latency p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us "
@@ -230,6 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="realtime: both paced at 1 kHz; lockstep: the plant is the time master")
     p.add_argument("--controller", default="smc_qft",
                    choices=("smc_qft", "smc", "smc_fixed", "skyhook"))
+    p.add_argument("--link", choices=("lean", "python-can"), default="lean",
+                   help="frame path of both processes: lean (raw sockets and the compiled "
+                   "codec) or python-can (its Bus and can.Message, for comparison)")
     add_scenario_arguments(p)
     p.add_argument("--candump", type=Path, metavar="FILE",
                    help="also record every frame of the run to FILE (python-can's logger on the "

@@ -2,7 +2,9 @@
 
 One suite, run on several buses (python-can's back-to-back tests do the same): udp_multicast
 in a private network namespace on this host, and real SocketCAN vcan0 (inside scripts/vcan-vm,
-or on a machine with vcan0), where the traffic is also read with can-utils' candump.
+or on a machine with vcan0), where the traffic is also read with can-utils' candump; and on
+both frame paths of both processes (`--link lean`, raw sockets and the compiled codec, and
+`--link python-can`), which must give the same figures.
 """
 
 from __future__ import annotations
@@ -27,12 +29,15 @@ needs_netns = pytest.mark.skipif(_NO_NETNS is not None, reason=str(_NO_NETNS))
 
 class HilSuite:
     BUS = "auto"
+    LINK = "lean"
 
     def _hil(self, tmp_path: Path, *extra: str) -> dict:
         out = tmp_path / "hil"
-        rc = hil_main(["--out", str(out), "--bus", self.BUS, *extra])
+        rc = hil_main(["--out", str(out), "--bus", self.BUS, "--link", self.LINK, *extra])
         assert rc == 0, (out / "plant.log").read_text() if (out / "plant.log").exists() else rc
-        return json.loads((out / "report.json").read_text())
+        report = json.loads((out / "report.json").read_text())
+        assert report["link"] == self.LINK
+        return report
 
     def test_lockstep_equals_in_process_run(self, tmp_path: Path) -> None:
         """Lockstep HIL over CAN equals seat-sim run's in-process loop to 1e-9 relative: the
@@ -62,6 +67,18 @@ class HilSuite:
 @needs_netns
 class TestHilUdpMulticastNetns(HilSuite):
     BUS = "netns"
+
+
+@needs_netns
+class TestHilUdpMulticastNetnsPythonCan(HilSuite):
+    BUS = "netns"
+    LINK = "python-can"
+
+
+@pytest.mark.socketcan
+class TestHilSocketCanPythonCan(HilSuite):
+    BUS = "socketcan:vcan0"
+    LINK = "python-can"
 
 
 @pytest.mark.socketcan
