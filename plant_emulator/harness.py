@@ -58,7 +58,8 @@ NETNS_BUS = "udp_multicast:239.74.163.2"
 STOP_GRACE_S = 10.0
 
 MODULES = {"controller": "firmware_py.runtime.cli", "plant": "plant_emulator.plant_process",
-           "logger": "firmware_py.fieldlog.cli", "canlogger": "can.logger"}
+           "logger": "firmware_py.fieldlog.cli", "canlogger": "can.logger",
+           "pingpong": "plant_emulator.pingpong"}
 #: python-can's logger flushes and closes its file only on KeyboardInterrupt
 STOP_SIGNALS = {"canlogger": signal.SIGINT}
 
@@ -67,7 +68,7 @@ STOP_SIGNALS = {"canlogger": signal.SIGINT}
 @dataclass(frozen=True)
 class Start:
     name: str
-    kind: str  # "controller", "plant", "logger" (seat-log record) or "canlogger"
+    kind: str  # "controller", "plant", "logger" (seat-log record), "canlogger" or "pingpong"
     args: list[str] = field(default_factory=list)  # canlogger: [FILE], python -m can.logger
 
 
@@ -239,6 +240,8 @@ def child_command(kind: str, name: str, args: list[str], out: Path, bus: str) ->
         return [*py, "--bus", bus, "--stats-out", str(out / f"{name}.json"), *args]
     if kind == "plant":
         return [*py, "--bus", bus, "--out", str(out / name), *args]
+    if kind == "pingpong":  # args: the role first (plant_emulator.pingpong)
+        return [*py, args[0], "--bus", bus, *args[1:]]
     if kind == "canlogger":
         interface, _, channel = bus.partition(":")
         return [*py, "-i", interface, "-c", channel, "-f", *args]

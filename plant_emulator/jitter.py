@@ -9,8 +9,15 @@ at the same period (1 ms), SCHED_FIFO priority and CPU:
    udp_multicast inside a private network namespace, so no packet leaves the machine), for
    S seconds of plant time.
 
+3. the transport floor: a bare ping-pong between two processes over the same bus, CPUs and
+   priorities, no work (plant_emulator.pingpong), for S seconds;
+4. the lean reference cycle (`../shared/bench/lean_cycle.py`, or --lean-cycle FILE): what one
+   plain CPython cycle of the same work costs on this CPU at this priority;
+5. the HIL again on the generic python-can path (`--link python-can` in both processes), for the
+   lean path's compute against python-can's as a ratio (--no-compare-python-can skips it).
+
 They run one after the other, not together: on the same CPU at the same priority each would
-delay the other (the controller's ~0.4 ms cycle would land in cyclictest's figures).
+delay the other (the controller's cycle would land in cyclictest's figures).
 
 Per cycle it records wake-up latency (actual start - deadline), compute time (first frame read
 -> command sent), missed deadlines (a command sent after its period ended) from the controller,
@@ -24,6 +31,7 @@ axis. Without root it still runs and lists what it could not set.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -48,6 +56,7 @@ from firmware_py.runtime.timing import CONTROL_PERIOD_NS, PERCENTILES, percentil
 from plant_emulator.harness import (
     Start,
     Step,
+    Stop,
     Wait,
     WaitLine,
     netns_unavailable_reason,
@@ -58,9 +67,18 @@ from plant_emulator.hil import READY_LINE
 PERIOD_US = CONTROL_PERIOD_NS // 1000
 DEFAULT_BUS = "udp_multicast:239.74.163.2"
 HISTOGRAM_LIMIT_US = 10_000  # cyclictest -h: samples above land in its overflow count
-COMPUTE_TARGET_P99_US = 100.0  # issue targets (docs/TIMING.md)
+# issue 14's targets (docs/TIMING.md)
+COMPUTE_TARGET_P99_US = 50.0  # ... or at most LEAN_CYCLE_RATIO_TARGET x the lean cycle's p99
+LEAN_CYCLE_RATIO_TARGET = 1.5
+CPU_TARGET = 0.05  # of a core at 1 kHz
+FLOOR_RATIO_TARGET = 1.5  # sensor-to-command over the transport floor, p50 and p99
+LATE_RATE_TARGET = 0.001  # commands after the plant's window ... or at most
+LATE_RATIO_TARGET = 2.0  # ... this times cyclictest's rate of waking later than the window
 WAKE_RATIO_TARGET = 2.0
 MISS_RATIO_TARGET = 2.0
+PLANT_WINDOW_US = 800  # seat-plant's wait for the command (plant_process.py)
+LEAN_CYCLE_DEFAULT = Path(__file__).resolve().parents[2] / "shared" / "bench" / "lean_cycle.py"
+LEAN_CYCLE_CYCLES = 20_000
 FLOOR_PRIORITY = 80  # cyclictest's priority when the loop under test runs without one
 
 
@@ -221,10 +239,14 @@ class JitterOptions:
     cyclictest: bool = True
     netns: bool = True
     label: str = ""
+    link: str = "lean"
+    transport_floor: bool = True
+    lean_cycle: Path | None = LEAN_CYCLE_DEFAULT
+    compare_python_can: bool = True
 
 
 def _controller_args(o: JitterOptions, out: Path) -> list[str]:
-    a = ["--mode", "realtime", "--wake", o.wake,
+    a = ["--mode", "realtime", "--wake", o.wake, "--link", o.link,
          "--duration", f"{o.duration_s + 30:g}",
          "--cycles-out", str(out / "cycles.npz"), "--spin-us", str(o.spin_us),
          "--lock-memory" if o.lock_memory else "--no-lock-memory",
@@ -239,7 +261,7 @@ def _controller_args(o: JitterOptions, out: Path) -> list[str]:
 
 
 def _plant_args(o: JitterOptions) -> list[str]:
-    a = ["--mode", "realtime", "--duration", f"{o.duration_s:g}"]
+    a = ["--mode", "realtime", "--link", o.link, "--duration", f"{o.duration_s:g}"]
     if o.plant_priority is not None:
         a += ["--priority", str(o.plant_priority)]
     if o.plant_cpu is not None:
@@ -274,6 +296,64 @@ def run_cyclictest(o: JitterOptions, out: Path) -> tuple[CyclictestResult | None
         msg = (proc.stderr or proc.stdout).strip().replace("\n", " ")
         return None, f"cyclictest could not run ({shlex.join(cmd)}): {msg}"
     return parse_cyclictest_histogram(hist.read_text()), ""
+
+
+def _sched_args(priority: int | None, cpu: int | None) -> list[str]:
+    return ([*(["--priority", str(priority)] if priority is not None else []),
+             *(["--cpu", str(cpu)] if cpu is not None else [])])
+
+
+def run_transport_floor(o: JitterOptions, out: Path) -> dict[str, object]:
+    """The bare ping-pong (plant_emulator.pingpong): echo where the controller runs, ping where
+    the plant runs, same bus and priorities; {} with the reason in "error" if it failed."""
+    from plant_emulator.pingpong import READY_LINE as ECHO_READY
+
+    floor_out = out / "transport-floor"
+    floor_out.mkdir(exist_ok=True)
+    result_file = floor_out / "pingpong.json"
+    result_file.unlink(missing_ok=True)
+    plan: list[Step] = [
+        Start("echo", "pingpong", ["echo", *_sched_args(o.priority, o.cpu)]),
+        WaitLine("echo", ECHO_READY, 30.0),
+        Start("ping", "pingpong", ["ping", "--duration", f"{o.duration_s:g}", "--out",
+                                   str(result_file), "--window-us", str(PLANT_WINDOW_US),
+                                   *_sched_args(o.plant_priority, o.plant_cpu)]),
+        Wait("ping", o.duration_s + 60.0),
+        Stop("echo")]
+    result = run_plan(floor_out, plan, bus=o.bus, netns=o.netns)
+    if result.interrupted:
+        raise KeyboardInterrupt
+    if result.error is not None or not result_file.exists():
+        return {"error": result.error or "no pingpong.json"}
+    return dict(json.loads(result_file.read_text()))
+
+
+_LEAN_LINE = re.compile(r"p50 ([\d.]+) us, p99 ([\d.]+) us, p99\.9 ([\d.]+) us \((\d+) cycles")
+
+
+def run_lean_cycle(o: JitterOptions) -> tuple[dict[str, float] | None, str]:
+    """The lean reference cycle on the controller's CPU at its priority."""
+    path = o.lean_cycle
+    if path is None:
+        return None, "lean reference cycle: skipped (--no-lean-cycle)"
+    if not path.is_file():
+        return None, f"lean reference cycle: {path} not found (--lean-cycle FILE)"
+    priority, cpu = o.priority, o.cpu
+
+    def place() -> None:  # in the child, before exec
+        if cpu is not None:
+            os.sched_setaffinity(0, {cpu})
+        if priority is not None:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+    proc = subprocess.run([sys.executable, str(path), str(LEAN_CYCLE_CYCLES)],
+                          capture_output=True, text=True, check=False, preexec_fn=place,
+                          timeout=300)
+    m = _LEAN_LINE.search(proc.stdout)
+    if proc.returncode != 0 or m is None:
+        return None, f"lean reference cycle failed: {(proc.stderr or proc.stdout)[-300:]}"
+    return {"p50": float(m.group(1)), "p99": float(m.group(2)), "p99_9": float(m.group(3)),
+            "n": int(m.group(4))}, ""
 
 
 def run_hil(o: JitterOptions, out: Path) -> None:
@@ -322,10 +402,38 @@ def summarise(o: JitterOptions, out: Path, ct: CyclictestResult | None,
         floor = {"wakeup_latency_us": histogram_percentiles(ct.counts, ct.overflows, ct.max_us),
                  "avg_us": ct.avg_us, "cycles": ct.total,
                  "latencies_at_least_1ms": over_n, "rate_at_least_1ms": over_rate}
+    if ct is not None:
+        late_n, late_rate = rate_at_least(ct.counts, ct.overflows, PLANT_WINDOW_US)
+        floor["latencies_later_than_window"] = late_n
+        floor["rate_later_than_window"] = late_rate
     result: dict[str, object] = {"settings": _settings(o), "not_set": not_set,
                                  "controller": ours, "cyclictest": floor}
     result["ratios"] = _ratios(ours, floor)
-    result["targets"] = targets(ours, floor)
+    return result
+
+
+def compute_ratio(lean: dict, generic: dict) -> dict[str, float | None]:
+    """python-can's compute over the lean path's, per percentile (the same run)."""
+    return ratios(generic.get("compute_us", {}), lean.get("compute_us", {}))
+
+
+def add_references(result: dict, transport_floor: dict, lean_cycle: dict | None,
+                   python_can: dict | None) -> dict:
+    """The references run beside the HIL, their ratios, and the targets judged on them."""
+    ours = result["controller"]
+    result["transport_floor"] = transport_floor
+    result["lean_cycle_us"] = lean_cycle or {}
+    result["python_can"] = python_can or {}
+    ratios_ = result["ratios"]
+    floor_lat = transport_floor.get("latency_us") or {}
+    s2c = ours.get("sensor_to_command_us") or {}
+    if floor_lat and s2c:
+        ratios_["sensor_to_command_over_transport_floor"] = ratios(s2c, floor_lat)
+    if lean_cycle:
+        ratios_["compute_over_lean_cycle"] = ratios(ours["compute_us"], lean_cycle)
+    if python_can:
+        ratios_["python_can_compute_over_lean"] = compute_ratio(ours, python_can)
+    result["targets"] = targets(ours, result["cyclictest"], floor_lat, lean_cycle)
     return result
 
 
@@ -333,9 +441,10 @@ def _settings(o: JitterOptions) -> dict[str, object]:
     return {"label": o.label, "duration_s": o.duration_s, "period_us": PERIOD_US, "bus": o.bus,
             "priority": o.priority, "cpu": o.cpu, "plant_priority": o.plant_priority,
             "plant_cpu": o.plant_cpu, "wake": o.wake, "spin_us": o.spin_us,
-            "align_us": o.align_us if o.wake == "deadline" else None,
+            "align_us": o.align_us if o.wake == "deadline" else None, "link": o.link,
             "lock_memory": o.lock_memory, "gc_freeze": o.gc_freeze,
-            "order": "cyclictest first, then the HIL, same CPU, period and priority"}
+            "order": "cyclictest, the transport floor, the lean cycle, the HIL on python-can, "
+                     "the HIL on the chosen link; same CPUs, period and priorities"}
 
 
 def _ratios(ours: dict, floor: dict) -> dict[str, object]:
@@ -348,24 +457,50 @@ def _ratios(ours: dict, floor: dict) -> dict[str, object]:
     return out
 
 
-def targets(ours: dict, floor: dict) -> dict[str, object]:
-    """The issue's targets, each with the figures it was judged on (None: not judged)."""
-    comp_p99 = ours["compute_us"].get("p99")
-    t: dict[str, object] = {"compute_p99_le_100us": {
-        "value_us": comp_p99, "limit_us": COMPUTE_TARGET_P99_US,
-        "met": None if comp_p99 is None else comp_p99 <= COMPUTE_TARGET_P99_US}}
+def targets(ours: dict, floor: dict, transport_floor: dict | None = None,
+            lean_cycle: dict | None = None) -> dict[str, object]:
+    """Issue 14's targets, each with the figures it was judged on (met None: not judged)."""
+    t: dict[str, object] = {}
+    comp = ours["compute_us"]
+    comp_p99 = comp.get("p99")
+    limit = COMPUTE_TARGET_P99_US
+    if lean_cycle and lean_cycle.get("p99"):
+        # the noisier the machine, the higher the lean cycle's p99: the larger of the two
+        limit = max(limit, LEAN_CYCLE_RATIO_TARGET * lean_cycle["p99"])
+    t["compute_p99"] = {"value_us": comp_p99, "limit_us": limit,
+                        "rule": f"<= {COMPUTE_TARGET_P99_US:g} us or <= "
+                                f"{LEAN_CYCLE_RATIO_TARGET:g} x the lean cycle's p99",
+                        "met": None if comp_p99 is None else comp_p99 <= limit}
+    cpu = ours.get("cpu_use_at_1khz")
+    t["cpu_use_at_1khz"] = {"value": cpu, "limit": CPU_TARGET,
+                            "met": None if cpu is None else cpu <= CPU_TARGET}
+    s2c = ours.get("sensor_to_command_us") or {}
+    if transport_floor and s2c:
+        for k in ("p50", "p99"):
+            lim = FLOOR_RATIO_TARGET * transport_floor[k]
+            t[f"sensor_to_command_{k}_le_1.5x_transport_floor"] = {
+                "value_us": s2c[k], "limit_us": lim, "met": s2c[k] <= lim}
+    late = ours.get("plant_late_rate")
+    if late is not None:
+        lim = LATE_RATE_TARGET
+        if floor:
+            lim = max(lim, LATE_RATIO_TARGET * floor["rate_later_than_window"])
+        t["commands_after_window"] = {
+            "value": late, "limit": lim,
+            "rule": f"<= {100 * LATE_RATE_TARGET:g} % or <= {LATE_RATIO_TARGET:g} x cyclictest's "
+                    f"rate of waking more than {PLANT_WINDOW_US} us late",
+            "met": late <= lim}
     wake = ours["wakeup_latency_us"].get("p99")
     if floor and wake is not None:
-        limit = WAKE_RATIO_TARGET * floor["wakeup_latency_us"]["p99"]
-        t["wakeup_p99_le_2x_cyclictest"] = {"value_us": wake, "limit_us": limit,
-                                            "met": wake <= limit}
+        lim = WAKE_RATIO_TARGET * floor["wakeup_latency_us"]["p99"]
+        t["wakeup_p99_le_2x_cyclictest"] = {"value_us": wake, "limit_us": lim,
+                                            "met": wake <= lim}
     if floor:
         # a rate of 0 in cyclictest: one of its cycles is the resolution of the comparison
         ct_rate = max(floor["rate_at_least_1ms"], 1.0 / max(floor["cycles"], 1))
-        limit = MISS_RATIO_TARGET * ct_rate
-        t["miss_rate_le_2x_cyclictest_1ms_rate"] = {"value": ours["miss_rate"], "limit": limit,
-                                                    "met": ours["miss_rate"] <= limit}
-    t["cpu_use_at_1khz"] = {"value": ours["cpu_use_at_1khz"], "met": None}
+        lim = MISS_RATIO_TARGET * ct_rate
+        t["miss_rate_le_2x_cyclictest_1ms_rate"] = {"value": ours["miss_rate"], "limit": lim,
+                                                    "met": ours["miss_rate"] <= lim}
     return t
 
 
@@ -430,10 +565,25 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
     if o.netns and netns_unavailable_reason() is not None:
         raise UnavailableError(f"{netns_unavailable_reason()}: needed for the private network "
                          "namespace; pass --no-netns only on a bus that cannot leave the machine")
+    floor_result: dict[str, object] = {}
+    if o.transport_floor:
+        floor_result = run_transport_floor(o, out)
+        if "error" in floor_result:
+            not_set.append(f"transport floor: {floor_result['error']}")
+    lean, why = run_lean_cycle(o)
+    if lean is None:
+        not_set.append(why)
+    generic: dict | None = None
+    if o.compare_python_can and o.link == "lean":
+        other = dataclasses.replace(o, link="python-can", out=out / "python-can")
+        other.out.mkdir(exist_ok=True)
+        run_hil(other, other.out)
+        generic = dict(summarise(other, other.out, None, [])["controller"])  # type: ignore[call-overload]
     run_hil(o, out)
     not_set += _refusals_from_log(out / "controller.log", "seat-controller")
     not_set += _refusals_from_log(out / "plant.log", "seat-plant")
     result = summarise(o, out, ct, sorted(set(not_set), key=not_set.index))
+    add_references(result, floor_result, lean, generic)
     cyc = np.load(out / "cycles.npz")
     wake = cyc["wakeup_ns"] / 1e3 if o.wake == "deadline" else None
     png = plot(out, wake, ct, f"1 kHz wake-up latency, {o.duration_s:g} s each"
@@ -449,14 +599,30 @@ def format_summary(r: dict) -> str:
 
     def row(name: str, d: dict) -> None:
         if d:
-            lines.append(f"  {name:28s} p50 {d['p50']:8.1f}  p90 {d['p90']:8.1f}  "
-                         f"p99 {d['p99']:8.1f}  p99.9 {d['p99_9']:8.1f}  max {d['max']:9.1f} us")
+            g = {k: d.get(k, float("nan")) for k in ("p50", "p90", "p99", "p99_9", "max")}
+            lines.append(f"  {name:28s} p50 {g['p50']:8.1f}  p90 {g['p90']:8.1f}  "
+                         f"p99 {g['p99']:8.1f}  p99.9 {g['p99_9']:8.1f}  max {g['max']:9.1f} us")
 
     row("wake-up latency", c["wakeup_latency_us"])
     if f:
         row("cyclictest latency", f["wakeup_latency_us"])
     row("compute", c["compute_us"])
     row("sensor-to-command (plant)", c["sensor_to_command_us"])
+    tf = r.get("transport_floor", {}).get("latency_us") or {}
+    row("transport floor (ping-pong)", tf)
+    lean = r.get("lean_cycle_us") or {}
+    if lean:
+        lines.append(f"  {'lean reference cycle':28s} p50 {lean['p50']:8.1f}  "
+                     f"p99 {lean['p99']:8.1f}  p99.9 {lean['p99_9']:8.1f} us")
+    pc = r.get("python_can") or {}
+    if pc:
+        row("compute, python-can path", pc["compute_us"])
+    for name, key in (("sensor-to-command / floor", "sensor_to_command_over_transport_floor"),
+                      ("compute / lean cycle", "compute_over_lean_cycle"),
+                      ("python-can / lean compute", "python_can_compute_over_lean")):
+        q = r["ratios"].get(key)
+        if q:
+            lines.append(f"  {name:28s} p50 {q.get('p50') or 0:.2f}x  p99 {q.get('p99') or 0:.2f}x")
     lines.append(f"  missed deadlines {c['missed_deadlines']} of {c['cycles']} "
                  f"({100 * c['miss_rate']:.3f} %); plant: {c['plant_commands_late_or_lost']} "
                  f"commands late or lost of {c['plant_steps']}")
@@ -503,6 +669,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the HIL in a private network namespace (default; needed for "
                    "udp_multicast so that no packet leaves the machine)")
     j.add_argument("--label", default="", help="a name for this setting (the matrix)")
+    j.add_argument("--link", choices=("lean", "python-can"), default="lean",
+                   help="frame path of the HIL under test (default lean)")
+    j.add_argument("--transport-floor", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the bare ping-pong over the same bus (default)")
+    j.add_argument("--lean-cycle", type=Path, default=LEAN_CYCLE_DEFAULT, metavar="FILE",
+                   help=f"the lean reference cycle to run beside (default {LEAN_CYCLE_DEFAULT})")
+    j.add_argument("--no-lean-cycle", dest="lean_cycle", action="store_const", const=None,
+                   help="do not run the lean reference cycle")
+    j.add_argument("--compare-python-can", action=argparse.BooleanOptionalAction, default=True,
+                   help="also run the HIL on the python-can path, for the compute ratio")
     add_common_options(j, is_subcommand=True)
     return p
 
@@ -529,7 +705,8 @@ def _run(args: argparse.Namespace) -> int:
                       plant_priority=args.plant_priority, wake=args.wake, spin_us=args.spin_us,
                       align_us=args.align_us, lock_memory=args.lock_memory,
                       gc_freeze=args.gc_freeze, cyclictest=args.cyclictest, netns=args.netns,
-                      label=args.label)
+                      label=args.label, link=args.link, transport_floor=args.transport_floor,
+                      lean_cycle=args.lean_cycle, compare_python_can=args.compare_python_can)
     t0 = time.monotonic()
     result = run_jitter(o)
     print(f"seat-bench jitter: {o.out / 'jitter.json'} ({time.monotonic() - t0:.0f} s)")

@@ -10,7 +10,7 @@ import pytest
 
 from firmware_py.core.errors import HilError
 from plant_emulator import jitter
-from plant_emulator.harness import Start
+from plant_emulator.harness import Start, netns_unavailable_reason
 
 CYCLICTEST_HIST = """\
 # /dev/cpu_dma_latency set to 0us
@@ -99,13 +99,41 @@ def test_targets_judge_each_figure_against_its_limit() -> None:
             "miss_rate": 0.003, "cpu_use_at_1khz": 0.3}
     floor = {"wakeup_latency_us": {"p99": 50.0}, "rate_at_least_1ms": 0.001, "cycles": 10_000}
     t = jitter.targets(ours, floor)
-    assert t["compute_p99_le_100us"]["met"] is False
+    assert t["compute_p99"]["met"] is False and t["compute_p99"]["limit_us"] == 50.0
+    assert t["cpu_use_at_1khz"]["met"] is False
     assert t["wakeup_p99_le_2x_cyclictest"] == {"value_us": 90.0, "limit_us": 100.0, "met": True}
     assert t["miss_rate_le_2x_cyclictest_1ms_rate"]["met"] is False
     # a floor with no latency over 1 ms is judged at its resolution: one cycle in its count
     t0 = jitter.targets({**ours, "miss_rate": 0.0001}, {**floor, "rate_at_least_1ms": 0.0})
     assert t0["miss_rate_le_2x_cyclictest_1ms_rate"]["limit"] == pytest.approx(2e-4)
     assert t0["miss_rate_le_2x_cyclictest_1ms_rate"]["met"] is True
+
+
+def test_references_judge_compute_latency_and_late_commands() -> None:
+    """The lean cycle widens the compute limit on a noisy machine; sensor-to-command is judged
+    against the transport floor; late commands against cyclictest's rate past the window."""
+    ours = {"compute_us": {"p50": 30.0, "p99": 60.0}, "wakeup_latency_us": {"p99": 90.0},
+            "miss_rate": 0.0, "cpu_use_at_1khz": 0.04,
+            "sensor_to_command_us": {"p50": 150.0, "p99": 400.0}, "plant_late_rate": 0.002,
+            "cycles": 1000, "missed_deadlines": 0, "plant_steps": 1000,
+            "plant_commands_late_or_lost": 2}
+    floor = {"wakeup_latency_us": {"p99": 50.0}, "rate_at_least_1ms": 0.0, "cycles": 10_000,
+             "rate_later_than_window": 0.0015, "latencies_at_least_1ms": 0}
+    r = {"controller": ours, "cyclictest": floor, "ratios": {}}
+    jitter.add_references(r, {"latency_us": {"p50": 100.0, "p99": 200.0}},
+                          {"p50": 12.0, "p99": 45.0, "p99_9": 80.0, "n": 20000},
+                          {"compute_us": {"p50": 300.0, "p99": 600.0}})
+    t = r["targets"]
+    assert t["compute_p99"]["limit_us"] == pytest.approx(67.5) and t["compute_p99"]["met"]
+    assert t["cpu_use_at_1khz"]["met"] is True
+    assert t["sensor_to_command_p50_le_1.5x_transport_floor"]["met"] is True
+    assert t["sensor_to_command_p99_le_1.5x_transport_floor"]["met"] is False
+    assert t["commands_after_window"]["limit"] == pytest.approx(0.003)
+    assert t["commands_after_window"]["met"] is True
+    assert r["ratios"]["python_can_compute_over_lean"] == {"p50": 10.0, "p99": 10.0}
+    assert r["ratios"]["sensor_to_command_over_transport_floor"]["p99"] == 2.0
+    text = jitter.format_summary({**r, "not_set": []})
+    assert "transport floor" in text and "python-can / lean compute" in text
 
 
 def test_cyclictest_command_uses_our_period_priority_and_cpu(tmp_path: Path) -> None:
@@ -182,12 +210,30 @@ def test_a_run_without_privileges_reports_them_and_still_summarises(
                                             "mlockall: no (needs CAP_IPC_LOCK)\n")
 
     monkeypatch.setattr(jitter, "run_hil", fake_hil)
-    r = jitter.run_jitter(jitter.JitterOptions(duration_s=0.1, out=tmp_path))
+    r = jitter.run_jitter(jitter.JitterOptions(
+        duration_s=0.1, out=tmp_path, transport_floor=False, lean_cycle=None,
+        compare_python_can=False))
     assert seen == {"priority": None, "plant_priority": None}
     assert r["controller"]["missed_deadlines"] == 1
     assert r["controller"]["miss_rate"] == pytest.approx(0.01)
     assert r["cyclictest"] == {} and r["ratios"] == {}
+    assert "lean reference cycle: skipped (--no-lean-cycle)" in r["not_set"]
     assert any("cyclictest could not run" in n for n in r["not_set"])
     assert any(n.startswith("seat-controller: mlockall") for n in r["not_set"])
     assert json.loads((tmp_path / "jitter.json").read_text())["not_set"] == r["not_set"]
     assert "not set:" in jitter.format_summary(r)
+
+
+@pytest.mark.skipif(netns_unavailable_reason() is not None,
+                    reason=str(netns_unavailable_reason()))
+def test_transport_floor_ping_pong_runs_over_the_bus(tmp_path: Path) -> None:
+    """The bare ping-pong as seat-bench runs it: two processes, a private namespace, every
+    ping answered and timed (the figures themselves are not judged: they are the machine's)."""
+    o = jitter.JitterOptions(duration_s=0.5, out=tmp_path, priority=None, cpu=None,
+                             plant_priority=None, plant_cpu=None)
+    r = jitter.run_transport_floor(o, tmp_path)
+    assert "error" not in r, r
+    assert r["steps"] == 500
+    assert r["answered_in_window"] + r["late_or_lost"] == 500
+    assert r["answered_in_window"] > 0
+    assert 0 < r["latency_us"]["p50"] <= r["latency_us"]["p99"] <= r["window_us"] + 1000
