@@ -373,14 +373,21 @@ def summarise(o: JitterOptions, out: Path, ct: CyclictestResult | None,
     cyc = np.load(out / "cycles.npz")
     plant_path = out / "plant" / "plant.json"
     plant = json.loads(plant_path.read_text()) if plant_path.exists() else {}
-    wake_us = cyc["wakeup_ns"] / 1e3
-    compute_us = cyc["compute_ns"] / 1e3
-    is_missed = missed_deadlines(cyc["deadline_ns"], cyc["sent_ns"])
+    # the cycles before the plant's first reading (INIT on the watchdog deadline while the
+    # plant starts, which can take seconds) are not the loop under test: judged from the
+    # cycle before the first one that answered a later step than the first record's
+    echo = cyc["echo_step"] if "echo_step" in cyc.files else np.zeros(0, dtype=np.int64)
+    changed = np.nonzero(echo != echo[0])[0] if echo.size else np.zeros(0, dtype=np.int64)
+    first = max(int(changed[0]) - 1, 0) if changed.size else 0
+    wake_us = cyc["wakeup_ns"][first:] / 1e3
+    compute_us = cyc["compute_ns"][first:] / 1e3
+    is_missed = missed_deadlines(cyc["deadline_ns"][first:], cyc["sent_ns"][first:])
     n = int(is_missed.size)
     steps = int(plant.get("steps", 0))
     lost = int(plant.get("frames_lost", 0))
     ours: dict[str, object] = {
         "cycles": n,
+        "cycles_before_the_plant": first,
         "wakeup_latency_us": percentiles(wake_us) if o.wake == "deadline" else {},
         "compute_us": percentiles(compute_us),
         "sensor_to_command_us": plant.get("command_latency_us", {}),
@@ -585,7 +592,8 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
     result = summarise(o, out, ct, sorted(set(not_set), key=not_set.index))
     add_references(result, floor_result, lean, generic)
     cyc = np.load(out / "cycles.npz")
-    wake = cyc["wakeup_ns"] / 1e3 if o.wake == "deadline" else None
+    first = int(result["controller"]["cycles_before_the_plant"])  # type: ignore[index]
+    wake = cyc["wakeup_ns"][first:] / 1e3 if o.wake == "deadline" else None
     png = plot(out, wake, ct, f"1 kHz wake-up latency, {o.duration_s:g} s each"
                + (f" ({o.label})" if o.label else ""))
     result["histogram_png"] = str(png) if png else None
