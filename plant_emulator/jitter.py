@@ -612,7 +612,7 @@ def format_summary(r: dict) -> str:
 
     def row(name: str, d: dict) -> None:
         if d:
-            g = {k: d.get(k, float("nan")) for k in ("p50", "p90", "p99", "p99_9", "max")}
+            g = {k: d.get(k, float("nan")) for k in (*PERCENTILE_KEYS, "max")}
             lines.append(f"  {name:28s} p50 {g['p50']:8.1f}  p90 {g['p90']:8.1f}  "
                          f"p99 {g['p99']:8.1f}  p99.9 {g['p99_9']:8.1f}  max {g['max']:9.1f} us")
 

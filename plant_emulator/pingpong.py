@@ -30,8 +30,8 @@ from pathlib import Path
 
 from firmware_py.core.errors import UsageError
 from firmware_py.core.signals import Measurements
+from firmware_py.link.codec import SENSORS_A, SENSORS_B, SPOOL_CMD
 from firmware_py.link.node import PlantLink, open_transport, shipped_plans
-from firmware_py.link.receiver import SENSORS_A, SENSORS_B, SPOOL_CMD
 from firmware_py.runtime.command import CommandParser, add_common_options, run_command, write_atomic
 from firmware_py.runtime.timing import CONTROL_PERIOD_NS, RateKeeper, percentiles, setup_realtime
 
