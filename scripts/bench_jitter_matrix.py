@@ -79,8 +79,9 @@ def main() -> int:
         if args.only and args.only not in label:
             continue
         out = args.out / _slug(label)
-        cmd = ["seat-bench", "jitter", "--duration", f"{args.duration:g}", "--out", str(out),
-               "--label", label, *extra]
+        # seat-bench by this interpreter, not by name from PATH
+        cmd = [sys.executable, "-m", "plant_emulator.jitter", "jitter",
+               "--duration", f"{args.duration:g}", "--out", str(out), "--label", label, *extra]
         print("==>", " ".join(cmd), flush=True)
         proc = subprocess.run(cmd, check=False)
         if proc.returncode != 0:

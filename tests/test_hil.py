@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -23,6 +25,8 @@ from plant_emulator.scenario import Scenario
 ROOT = Path(__file__).resolve().parents[1]
 _NO_NETNS = netns_unavailable_reason()
 needs_netns = pytest.mark.skipif(_NO_NETNS is not None, reason=str(_NO_NETNS))
+# cantools by this interpreter, not by name from PATH (a plain shell may have no venv on it)
+CANTOOLS_DECODE = [sys.executable, "-m", "cantools", "decode", str(ROOT / "dbc" / "seat.dbc")]
 
 
 class HilSuite:
@@ -70,6 +74,8 @@ class TestHilSocketCan(HilSuite):
 
     def test_candump_and_cantools_decode_a_live_run(self, tmp_path: Path) -> None:
         """can-utils' candump logs the live HIL traffic on vcan0 and cantools decodes it."""
+        if shutil.which("candump") is None:  # a system tool: scripts/run-tests installs it as root
+            pytest.skip("can-utils' candump is not installed (scripts/ci-system-deps.sh tools)")
         log = tmp_path / "candump.log"
         dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(log, "w"))  # noqa: SIM115
         try:
@@ -77,7 +83,7 @@ class TestHilSocketCan(HilSuite):
         finally:
             dump.terminate()
             dump.wait(timeout=5)
-        decoded = subprocess.run(["cantools", "decode", str(ROOT / "dbc" / "seat.dbc")],
+        decoded = subprocess.run(CANTOOLS_DECODE,
                                  input=log.read_text(), capture_output=True, text=True, check=True)
         assert "SEAT_SENSORS_A(" in decoded.stdout and "SprungAccel:" in decoded.stdout
         assert "SEAT_SPOOL_CMD(" in decoded.stdout and "SpoolCommand:" in decoded.stdout
@@ -91,7 +97,7 @@ def test_candump_option_records_a_live_run_that_cantools_decodes(tmp_path: Path)
     rc = hil_main(["--out", str(tmp_path / "hil"), "--mode", "lockstep", "--duration", "0.3",
                    "--candump", str(log)])
     assert rc == 0
-    decoded = subprocess.run(["cantools", "decode", str(ROOT / "dbc" / "seat.dbc")],
+    decoded = subprocess.run(CANTOOLS_DECODE,
                              input=log.read_text(), capture_output=True, text=True, check=True)
     assert decoded.stdout.count("SEAT_SENSORS_A(") >= 250
     assert "SEAT_SPOOL_CMD(" in decoded.stdout and "EchoStep:" in decoded.stdout
