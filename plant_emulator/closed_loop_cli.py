@@ -9,7 +9,7 @@ from typing import Any
 
 from firmware_py.core.controllers import ControllerKind
 from firmware_py.core.errors import ConfigError, UsageError
-from firmware_py.runtime.command import prepare_output_dir
+from firmware_py.runtime.command import prepare_output_dir, write_atomic
 from plant_emulator.scenario import (
     VEHICLES,
     Scenario,
@@ -19,6 +19,7 @@ from plant_emulator.scenario import (
 from plant_emulator.study.cli import (
     add_engine_arguments,
     add_run_arguments,
+    check_engine_arguments,
     config_tables,
     engine_from_args,
     plant_values,
@@ -83,10 +84,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from plant_emulator.plots import spectra, time_traces
 
     scenario = scenario_from_args(args)
+    prepare_output_dir(args.out, "--out")  # before the run, not after it
     result = run_closed_loop(scenario, ControllerKind(args.controller),
                              command_delay_s=args.command_delay_us * 1e-6)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
+    write_atomic(args.out / "metrics.json", json.dumps(result.metrics, indent=2) + "\n")
     title = f"{args.controller}, {scenario.label()}, {args.driver_mass:g} kg"
     time_traces(result.log, args.out / "traces.png", title)
     spectra(result.log, args.out / "spectra.png", title)
@@ -142,6 +143,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     scenario_set = _sweep_set(args)
     tables = config_tables(args.config)
     plant = plant_values(args.plant)
+    check_engine_arguments(args)
     prepare_output_dir(args.out, "--out")
     with engine_from_args(args) as engine:
         table = run_sweep(engine, scenario_set, controllers, args.out, tables, plant)

@@ -67,14 +67,17 @@ def choose_bus(requested: str) -> tuple[str, bool]:
     """(bus spec, whether to run in a private network namespace) for --bus `requested`.
 
     Raises:
+        UsageError: an empty `requested`.
         UnavailableError: auto, and neither vcan0 nor a namespace can be had (says what to do).
     """
+    if not requested.strip():  # as seat-controller's: an empty spec is a mistake, not auto
+        raise UsageError("--bus: empty; give auto, netns or a bus spec (socketcan:vcan0, ...)")
     if requested.strip() == "netns":
         why = netns_unavailable_reason()
         if why is not None:
             raise UnavailableError(f"--bus netns: {why}")
         return NETNS_BUS, True
-    if requested.strip() not in ("", "auto"):
+    if requested.strip() != "auto":
         return requested, False
     if has_vcan0():
         return "socketcan:vcan0", False
@@ -192,10 +195,12 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError("--controller passive: the bench plant has no bypass command; compare "
                          "against the passive seat with seat-sim run --controller passive")
     scenario_from_args(args)  # a bad scenario is named before anything starts
-    out = prepare_output_dir(args.out, "--out")
+    # the bus and every output place are judged before the first directory is made, so a
+    # refusal leaves nothing behind
+    bus, netns = choose_bus(args.bus)
     if args.candump is not None:
         args.candump = check_output_file(args.candump.resolve(), "--candump")
-    bus, netns = choose_bus(args.bus)
+    out = prepare_output_dir(args.out, "--out")
     write_atomic(out / "controller.toml", _controller_toml(args, 2.0 * timeout_scale()))
     (out / "report.json").unlink(missing_ok=True)
     result = run_plan(out, hil_plan(args, out), bus=bus, netns=netns)

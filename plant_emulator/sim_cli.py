@@ -8,7 +8,14 @@ import sys
 import time
 from pathlib import Path
 
-from firmware_py.runtime.command import CommandParser, add_common_options, run_command
+from firmware_py.core.errors import UsageError
+from firmware_py.runtime.command import (
+    CommandParser,
+    add_common_options,
+    prepare_output_dir,
+    run_command,
+    write_atomic,
+)
 from plant_emulator import closed_loop_cli
 from plant_emulator.study.cli import add_tune_command
 
@@ -50,6 +57,11 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     from plant_emulator.paper import PaperCase, markdown_table, run_paper
     from plant_emulator.physics.seat import SeatParams
 
+    settle_s = 1.0  # the metrics are judged over t >= 1 s (plant_emulator.paper.metrics)
+    if not args.duration > settle_s:
+        raise UsageError(f"--duration: must be > {settle_s:g} s (the metrics are judged after "
+                         f"the first second), got {args.duration:g}")
+    out = prepare_output_dir(args.out, "--out")  # before the run, not after it
     case = PaperCase(
         seat=SeatParams(mass_kg=args.mass, spring_n_per_m=args.spring),
         masses=MassBounds(args.mass_min, args.mass_max),
@@ -63,8 +75,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     )
     started = time.perf_counter()
     traces, results = run_paper(case)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "metrics.json").write_text(json.dumps(results, indent=2) + "\n")
+    write_atomic(out / "metrics.json", json.dumps(results, indent=2) + "\n")
     figures = []
     if not args.no_figures:
         from plant_emulator.paper_figures import write_figures

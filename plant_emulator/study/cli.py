@@ -27,11 +27,20 @@ def add_engine_arguments(p: argparse.ArgumentParser) -> None:
                    "installed); --workers is then ignored")
 
 
+def check_engine_arguments(args: argparse.Namespace) -> None:
+    """--workers and --scheduler, judged before the command creates its output directory.
+
+    Raises:
+        UsageError: a bad value (names the option).
+    """
+    if args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+
+
 def engine_from_args(args: argparse.Namespace) -> Any:
     from plant_emulator.study.engine import Engine
 
-    if args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    check_engine_arguments(args)
     return Engine(scheduler=args.scheduler, workers=args.workers,
                   progress=getattr(args, "quiet", 0) == 0)
 
@@ -204,6 +213,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     base = config_tables(args.config)
     overrides = load_space_file(args.space)
     spaces = {k: space_for(k, overrides.get(k)) for k in kinds}
+    check_engine_arguments(args)
     prepare_output_dir(args.out, "--out")
     storage = args.storage or f"sqlite:///{(args.out / 'study.db').resolve()}"
     with engine_from_args(args) as engine:
