@@ -43,6 +43,7 @@ from firmware_py.runtime.command import (
     add_common_options,
     prepare_output_dir,
     run_command,
+    write_atomic,
 )
 from firmware_py.runtime.timing import CONTROL_PERIOD_NS, PERCENTILES, percentiles
 from plant_emulator.harness import (
@@ -415,7 +416,7 @@ def plot(out: Path, wake_us: np.ndarray | None, ct: CyclictestResult | None,
 def run_jitter(o: JitterOptions) -> dict[str, object]:
     out = o.out
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("controller.json", "cycles.npz", "cyclictest.hist"):
+    for name in ("controller.json", "cycles.npz", "cyclictest.hist", "jitter.json"):
         (out / name).unlink(missing_ok=True)
     priv = probe_privileges(o.priority)
     not_set = list(priv.notes)
@@ -430,7 +431,16 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
     if o.netns and netns_unavailable_reason() is not None:
         raise UnavailableError(f"{netns_unavailable_reason()}: needed for the private network "
                          "namespace; pass --no-netns only on a bus that cannot leave the machine")
-    run_hil(o, out)
+    try:
+        run_hil(o, out)
+    except KeyboardInterrupt:
+        # an interrupted run leaves its report, marked so, with what it had (no figures: the
+        # controller's files are written only at its end)
+        write_atomic(out / "jitter.json", json.dumps(
+            {"interrupted": True, "label": o.label, "duration_s": o.duration_s,
+             "cyclictest_max_us": ct.max_us if ct is not None else None, "not_set": not_set},
+            indent=2) + "\n")
+        raise
     not_set += _refusals_from_log(out / "controller.log", "seat-controller")
     not_set += _refusals_from_log(out / "plant.log", "seat-plant")
     result = summarise(o, out, ct, sorted(set(not_set), key=not_set.index))
@@ -439,7 +449,8 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
     png = plot(out, wake, ct, f"1 kHz wake-up latency, {o.duration_s:g} s each"
                + (f" ({o.label})" if o.label else ""))
     result["histogram_png"] = str(png) if png else None
-    (out / "jitter.json").write_text(json.dumps(result, indent=2) + "\n")
+    result["interrupted"] = False
+    write_atomic(out / "jitter.json", json.dumps(result, indent=2) + "\n")
     return result
 
 
