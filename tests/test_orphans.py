@@ -11,11 +11,13 @@ Ctrl-C and SIGTERM with its resume.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -44,44 +46,56 @@ def _alive(procs: set) -> list:
     return left
 
 
+def _describe(p) -> str:
+    try:
+        return f"{p.pid} {' '.join(p.cmdline()[:4])}"
+    except psutil.Error:
+        return str(p.pid)
+
+
 def interrupt_mid_run(cmd: list[str], started: Callable[[set], bool], how: str,
                       timeout_s: float = 120.0) -> tuple[subprocess.Popen, str, set]:
     """Start `cmd` in its own session, wait until `started(descendants)`, signal it `how`
-    (sigint-group, sigterm, sigkill), and return it, its stderr and every descendant seen."""
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    seen: set = set()
-    deadline = time.monotonic() + timeout_s
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            try:
-                seen |= set(psutil.Process(proc.pid).children(recursive=True))
-            except psutil.NoSuchProcess:
-                break
-            if started(seen):
-                break
-            time.sleep(0.1)
-        assert proc.poll() is None, f"ended before it was signalled: {proc.stderr.read()}"
-        assert started(seen), "not started in time"
-        time.sleep(1.0)  # mid-run, not mid-start
-        seen |= set(psutil.Process(proc.pid).children(recursive=True))
-        if how == "sigint-group":
-            os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
-        else:
-            proc.send_signal(signal.SIGTERM if how == "sigterm" else signal.SIGKILL)
-        _, err = proc.communicate(timeout=timeout_s)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+    (sigint-group, sigterm, sigkill), and return it, its stderr and every descendant seen.
+    stderr goes to a file, not a pipe: a child that outlives the parent would hold a pipe open."""
+    with tempfile.TemporaryFile("w+") as errf:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=errf, text=True,
+                                start_new_session=True)
+        seen: set = set()
+        deadline = time.monotonic() + timeout_s
+        try:
+            while time.monotonic() < deadline and proc.poll() is None:
+                try:
+                    seen |= set(psutil.Process(proc.pid).children(recursive=True))
+                except psutil.NoSuchProcess:
+                    break
+                if started(seen):
+                    break
+                time.sleep(0.1)
+            assert proc.poll() is None, "ended before it was signalled"
+            assert started(seen), "not started in time"
+            time.sleep(1.0)  # mid-run, not mid-start
+            seen |= set(psutil.Process(proc.pid).children(recursive=True))
+            if how == "sigint-group":
+                os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+            else:
+                proc.send_signal(signal.SIGTERM if how == "sigterm" else signal.SIGKILL)
+            proc.wait(timeout_s)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+            errf.seek(0)
+            err = errf.read()
     end = time.monotonic() + GONE_WITHIN_S
     while _alive(seen) and time.monotonic() < end:
         time.sleep(0.2)
     left = _alive(seen)
     for p in left:  # do not leave them to the next test
-        p.kill()
+        with contextlib.suppress(psutil.Error):
+            p.kill()
     assert seen, "it started no process"
-    assert not left, "outlived the parent: " + "; ".join(
-        f"{p.pid} {' '.join(p.cmdline()[:4])}" for p in left)
+    assert not left, "outlived the parent: " + "; ".join(_describe(p) for p in left)
     return proc, err, seen
 
 
