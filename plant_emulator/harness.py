@@ -35,6 +35,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import json
+import logging
 import os
 import shutil
 import signal
@@ -55,6 +56,7 @@ from firmware_py.runtime.command import Terminated
 NETNS_SETUP = (("ip", "link", "set", "lo", "up"), ("ip", "link", "set", "lo", "multicast", "on"),
                ("ip", "route", "add", "224.0.0.0/4", "dev", "lo"))
 NETNS_BUS = "udp_multicast:239.74.163.2"
+log = logging.getLogger("seat.harness")
 STOP_GRACE_S = 10.0
 
 MODULES = {"controller": "firmware_py.runtime.cli", "plant": "plant_emulator.plant_process",
@@ -164,6 +166,16 @@ class PlanResult:
 def netns_prefix() -> list[str]:
     """`unshare -n` as root, `unshare -r -n` (a user namespace) otherwise."""
     return ["unshare", "-n"] if os.geteuid() == 0 else ["unshare", "-r", "-n"]
+
+
+def watch_command(pid: int, bus: str = NETNS_BUS) -> str:
+    """The shell command that shows a running namespace's traffic live (python-can's viewer,
+    entered into the namespace of member `pid`; docs/CAN.md, "Watching a HIL run")."""
+    interface, _, channel = bus.partition(":")
+    enter = f"nsenter -t {pid} -n" if os.geteuid() == 0 else \
+        f"nsenter -t {pid} -U -n --preserve-credentials"  # the namespace of `unshare -r -n`
+    return f"{enter} {sys.executable} -m can.viewer -i {interface} -c {channel} " \
+           "--bus-kwargs fd=False"
 
 
 def netns_unavailable_reason() -> str | None:
@@ -370,6 +382,9 @@ def run_plan(out_dir: Path, plan: list[Step], *, bus: str = NETNS_BUS, netns: bo
                        "plan": [{"op": type(s).__name__, **asdict(s)} for s in plan]})
     driver = spawn([*netns_prefix(), sys.executable, "-m", "plant_emulator.harness", spec],
                    out_dir / "harness.log")
+    # unshare execs the driver: its pid is a member of the namespace from now on
+    log.info("private network namespace: pid %d; watch the bus with %s", driver.pid,
+             watch_command(driver.pid, bus))
     interrupted = False
     timed_out = False
     try:

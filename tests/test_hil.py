@@ -113,3 +113,48 @@ def test_no_bus_message_says_what_to_do(monkeypatch: pytest.MonkeyPatch, capsys,
     assert hil.main(["--out", str(out), "--duration", "1"]) == 3
     err = capsys.readouterr().err
     assert "ip link add dev vcan0 type vcan" in err and "vcan-vm" in err
+
+
+@needs_netns
+def test_the_printed_watch_command_enters_the_runs_namespace(tmp_path: Path) -> None:
+    """seat-hil says how to watch its private namespace (nsenter into a member's pid); that
+    command, with python-can's logger in place of its (interactive) viewer, records the run."""
+    import shlex
+    import signal
+    import time
+
+    err_path, log = tmp_path / "hil.err", tmp_path / "watched.log"
+    with err_path.open("w") as err:
+        hil = subprocess.Popen([sys.executable, "-m", "plant_emulator.hil", "--out",
+                                str(tmp_path / "hil"), "--mode", "lockstep", "--duration", "120",
+                                "--bus", "netns"], stdout=subprocess.DEVNULL, stderr=err)
+    try:
+        deadline = time.monotonic() + 60
+        while "watch the bus with " not in err_path.read_text() and time.monotonic() < deadline:
+            assert hil.poll() is None, err_path.read_text()
+            time.sleep(0.1)
+        line = next(x for x in err_path.read_text().splitlines() if "watch the bus with " in x)
+        argv = shlex.split(line.partition("watch the bus with ")[2])
+        assert argv[argv.index("-m") + 1] == "can.viewer"
+        argv[argv.index("-m") + 1] = "can.logger"
+        watcher = subprocess.Popen([*argv, "-f", str(log)], stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+        # its start-up (python-can's import), the plant's, and then the traffic
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 20_000):
+            assert watcher.poll() is None and hil.poll() is None, err_path.read_text()
+            time.sleep(0.2)
+        # can.logger closes its file on KeyboardInterrupt; on a lockstep bus this busy it has
+        # been seen to miss the SIGINT: what it wrote by then is enough
+        watcher.send_signal(signal.SIGINT)
+        try:
+            watcher.wait(10)
+        except subprocess.TimeoutExpired:
+            watcher.kill()
+            watcher.wait()
+    finally:
+        hil.terminate()
+        hil.wait(60)
+    decoded = subprocess.run(CANTOOLS_DECODE, input=log.read_text(), capture_output=True,
+                             text=True, check=True)
+    assert "SEAT_SENSORS_A(" in decoded.stdout and "SEAT_SPOOL_CMD(" in decoded.stdout
