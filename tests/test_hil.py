@@ -124,6 +124,7 @@ def test_the_printed_watch_command_enters_the_runs_namespace(tmp_path: Path) -> 
     import time
 
     err_path, log = tmp_path / "hil.err", tmp_path / "watched.log"
+    started: list[subprocess.Popen] = []
     with err_path.open("w") as err:
         hil = subprocess.Popen([sys.executable, "-m", "plant_emulator.hil", "--out",
                                 str(tmp_path / "hil"), "--mode", "lockstep", "--duration", "120",
@@ -139,6 +140,7 @@ def test_the_printed_watch_command_enters_the_runs_namespace(tmp_path: Path) -> 
         argv[argv.index("-m") + 1] = "can.logger"
         watcher = subprocess.Popen([*argv, "-f", str(log)], stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
+        started.append(watcher)
         # its start-up (python-can's import), the plant's, and then the traffic
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 20_000):
@@ -153,6 +155,10 @@ def test_the_printed_watch_command_enters_the_runs_namespace(tmp_path: Path) -> 
             watcher.kill()
             watcher.wait()
     finally:
+        for proc in started:  # a failed assertion above must not leave the watcher running
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
         hil.terminate()
         hil.wait(60)
     decoded = subprocess.run(CANTOOLS_DECODE, input=log.read_text(), capture_output=True,
