@@ -35,6 +35,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import json
+import logging
 import os
 import shutil
 import signal
@@ -52,6 +53,7 @@ from firmware_py.link.transport import NETNS_SETUP, NETNS_SETUP_SHELL
 from firmware_py.runtime.command import Terminated
 
 NETNS_BUS = "udp_multicast:239.74.163.2"
+log = logging.getLogger("seat.harness")
 STOP_GRACE_S = 10.0
 
 MODULES = {"controller": "firmware_py.runtime.cli", "plant": "plant_emulator.plant_process",
@@ -168,6 +170,16 @@ def in_netns(command: str) -> list[str]:
     """The argv that runs the shell `command` in a fresh private network namespace set up for
     udp_multicast (`NETNS_SETUP`), for a caller that runs its own processes there."""
     return [*netns_prefix(), "sh", "-c", f"{NETNS_SETUP_SHELL}; exec {command}"]
+
+
+def watch_command(pid: int, bus: str = NETNS_BUS) -> str:
+    """The shell command that shows a running namespace's traffic live (python-can's viewer,
+    entered into the namespace of member `pid`; docs/CAN.md, "Watching a HIL run")."""
+    interface, _, channel = bus.partition(":")
+    enter = f"nsenter -t {pid} -n" if os.geteuid() == 0 else \
+        f"nsenter -t {pid} -U -n --preserve-credentials"  # the namespace of `unshare -r -n`
+    return f"{enter} {sys.executable} -m can.viewer -i {interface} -c {channel} " \
+           "--bus-kwargs fd=False"
 
 
 def netns_unavailable_reason() -> str | None:
@@ -376,6 +388,9 @@ def run_plan(out_dir: Path, plan: list[Step], *, bus: str = NETNS_BUS, netns: bo
                        "plan": [{"op": type(s).__name__, **asdict(s)} for s in plan]})
     driver = spawn([*netns_prefix(), sys.executable, "-m", "plant_emulator.harness", spec],
                    out_dir / "harness.log")
+    # unshare execs the driver: its pid is a member of the namespace from now on
+    log.info("private network namespace: pid %d; watch the bus with %s", driver.pid,
+             watch_command(driver.pid, bus))
     interrupted = False
     timed_out = False
     try:

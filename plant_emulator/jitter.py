@@ -51,6 +51,7 @@ from firmware_py.runtime.command import (
     add_common_options,
     prepare_output_dir,
     run_command,
+    write_atomic,
 )
 from firmware_py.runtime.timing import (
     CONTROL_PERIOD_NS,
@@ -562,7 +563,7 @@ def plot(out: Path, wake_us: np.ndarray | None, ct: CyclictestResult | None,
 def run_jitter(o: JitterOptions) -> dict[str, object]:
     out = o.out
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("controller.json", "cycles.npz", "cyclictest.hist"):
+    for name in ("controller.json", "cycles.npz", "cyclictest.hist", "jitter.json"):
         (out / name).unlink(missing_ok=True)
     priv = probe_privileges(o.priority)
     not_set = list(priv.notes)
@@ -578,20 +579,31 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
         raise UnavailableError(f"{netns_unavailable_reason()}: needed for the private network "
                          "namespace; pass --no-netns only on a bus that cannot leave the machine")
     floor_result: dict[str, object] = {}
-    if o.transport_floor:
-        floor_result = run_transport_floor(o, out)
-        if "error" in floor_result:
-            not_set.append(f"transport floor: {floor_result['error']}")
-    lean, why = run_lean_cycle(o)
-    if lean is None:
-        not_set.append(why)
+    lean: dict[str, float] | None = None
     generic: dict | None = None
-    if o.compare_python_can and o.link == "lean":
-        other = dataclasses.replace(o, link="python-can", out=out / "python-can")
-        other.out.mkdir(exist_ok=True)
-        run_hil(other, other.out)
-        generic = dict(summarise(other, other.out, None, [])["controller"])  # type: ignore[call-overload]
-    run_hil(o, out)
+    try:
+        if o.transport_floor:
+            floor_result = run_transport_floor(o, out)
+            if "error" in floor_result:
+                not_set.append(f"transport floor: {floor_result['error']}")
+        lean, why = run_lean_cycle(o)
+        if lean is None:
+            not_set.append(why)
+        if o.compare_python_can and o.link == "lean":
+            other = dataclasses.replace(o, link="python-can", out=out / "python-can")
+            other.out.mkdir(exist_ok=True)
+            run_hil(other, other.out)
+            generic = dict(summarise(other, other.out, None, [])["controller"])  # type: ignore[call-overload]
+        run_hil(o, out)
+    except KeyboardInterrupt:
+        # an interrupted run leaves its report, marked so, with what it had (no loop figures:
+        # the controller's files are written only at its end)
+        write_atomic(out / "jitter.json", json.dumps(
+            {"interrupted": True, "label": o.label, "duration_s": o.duration_s,
+             "cyclictest_max_us": ct.max_us if ct is not None else None,
+             "transport_floor": floor_result, "lean_cycle_us": lean or {},
+             "not_set": not_set}, indent=2) + "\n")
+        raise
     not_set += _refusals_from_log(out / "controller.log", "seat-controller")
     not_set += _refusals_from_log(out / "plant.log", "seat-plant")
     result = summarise(o, out, ct, sorted(set(not_set), key=not_set.index))
@@ -602,7 +614,8 @@ def run_jitter(o: JitterOptions) -> dict[str, object]:
     png = plot(out, wake, ct, f"1 kHz wake-up latency, {o.duration_s:g} s each"
                + (f" ({o.label})" if o.label else ""))
     result["histogram_png"] = str(png) if png else None
-    (out / "jitter.json").write_text(json.dumps(result, indent=2) + "\n")
+    result["interrupted"] = False
+    write_atomic(out / "jitter.json", json.dumps(result, indent=2) + "\n")
     return result
 
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -25,6 +27,8 @@ from plant_emulator.scenario import Scenario
 ROOT = Path(__file__).resolve().parents[1]
 _NO_NETNS = netns_unavailable_reason()
 needs_netns = pytest.mark.skipif(_NO_NETNS is not None, reason=str(_NO_NETNS))
+# cantools by this interpreter, not by name from PATH (a plain shell may have no venv on it)
+CANTOOLS_DECODE = [sys.executable, "-m", "cantools", "decode", str(ROOT / "dbc" / "seat.dbc")]
 
 
 class HilSuite:
@@ -87,6 +91,8 @@ class TestHilSocketCan(HilSuite):
 
     def test_candump_and_cantools_decode_a_live_run(self, tmp_path: Path) -> None:
         """can-utils' candump logs the live HIL traffic on vcan0 and cantools decodes it."""
+        if shutil.which("candump") is None:  # a system tool: scripts/run-tests installs it as root
+            pytest.skip("can-utils' candump is not installed (scripts/ci-system-deps.sh tools)")
         log = tmp_path / "candump.log"
         dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(log, "w"))  # noqa: SIM115
         try:
@@ -94,7 +100,7 @@ class TestHilSocketCan(HilSuite):
         finally:
             dump.terminate()
             dump.wait(timeout=5)
-        decoded = subprocess.run(["cantools", "decode", str(ROOT / "dbc" / "seat.dbc")],
+        decoded = subprocess.run(CANTOOLS_DECODE,
                                  input=log.read_text(), capture_output=True, text=True, check=True)
         assert "SEAT_SENSORS_A(" in decoded.stdout and "SprungAccel:" in decoded.stdout
         assert "SEAT_SPOOL_CMD(" in decoded.stdout and "SpoolCommand:" in decoded.stdout
@@ -108,7 +114,7 @@ def test_candump_option_records_a_live_run_that_cantools_decodes(tmp_path: Path)
     rc = hil_main(["--out", str(tmp_path / "hil"), "--mode", "lockstep", "--duration", "0.3",
                    "--candump", str(log)])
     assert rc == 0
-    decoded = subprocess.run(["cantools", "decode", str(ROOT / "dbc" / "seat.dbc")],
+    decoded = subprocess.run(CANTOOLS_DECODE,
                              input=log.read_text(), capture_output=True, text=True, check=True)
     assert decoded.stdout.count("SEAT_SENSORS_A(") >= 250
     assert "SEAT_SPOOL_CMD(" in decoded.stdout and "EchoStep:" in decoded.stdout
@@ -124,3 +130,54 @@ def test_no_bus_message_says_what_to_do(monkeypatch: pytest.MonkeyPatch, capsys,
     assert hil.main(["--out", str(out), "--duration", "1"]) == 3
     err = capsys.readouterr().err
     assert "ip link add dev vcan0 type vcan" in err and "vcan-vm" in err
+
+
+@needs_netns
+def test_the_printed_watch_command_enters_the_runs_namespace(tmp_path: Path) -> None:
+    """seat-hil says how to watch its private namespace (nsenter into a member's pid); that
+    command, with python-can's logger in place of its (interactive) viewer, records the run."""
+    import shlex
+    import signal
+    import time
+
+    err_path, log = tmp_path / "hil.err", tmp_path / "watched.log"
+    started: list[subprocess.Popen] = []
+    with err_path.open("w") as err:
+        hil = subprocess.Popen([sys.executable, "-m", "plant_emulator.hil", "--out",
+                                str(tmp_path / "hil"), "--mode", "lockstep", "--duration", "120",
+                                "--bus", "netns"], stdout=subprocess.DEVNULL, stderr=err)
+    try:
+        deadline = time.monotonic() + 60
+        while "watch the bus with " not in err_path.read_text() and time.monotonic() < deadline:
+            assert hil.poll() is None, err_path.read_text()
+            time.sleep(0.1)
+        line = next(x for x in err_path.read_text().splitlines() if "watch the bus with " in x)
+        argv = shlex.split(line.partition("watch the bus with ")[2])
+        assert argv[argv.index("-m") + 1] == "can.viewer"
+        argv[argv.index("-m") + 1] = "can.logger"
+        watcher = subprocess.Popen([*argv, "-f", str(log)], stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+        started.append(watcher)
+        # its start-up (python-can's import), the plant's, and then the traffic
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 20_000):
+            assert watcher.poll() is None and hil.poll() is None, err_path.read_text()
+            time.sleep(0.2)
+        # can.logger closes its file on KeyboardInterrupt; on a lockstep bus this busy it has
+        # been seen to miss the SIGINT: what it wrote by then is enough
+        watcher.send_signal(signal.SIGINT)
+        try:
+            watcher.wait(10)
+        except subprocess.TimeoutExpired:
+            watcher.kill()
+            watcher.wait()
+    finally:
+        for proc in started:  # a failed assertion above must not leave the watcher running
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        hil.terminate()
+        hil.wait(60)
+    decoded = subprocess.run(CANTOOLS_DECODE, input=log.read_text(), capture_output=True,
+                             text=True, check=True)
+    assert "SEAT_SENSORS_A(" in decoded.stdout and "SEAT_SPOOL_CMD(" in decoded.stdout
