@@ -150,7 +150,9 @@ def test_seat_bench_leaves_no_process(tmp_path, how) -> None:
     out = tmp_path / "bench"
     cmd = [sys.executable, "-m", "plant_emulator.jitter", "jitter", "--out", str(out),
            "--duration", "120", "--no-cyclictest", "--priority", "none", "--plant-priority",
-           "none", "--cpu", "none", "--plant-cpu", "none", "--no-lock-memory"]
+           "none", "--cpu", "none", "--plant-cpu", "none", "--no-lock-memory",
+           # straight to the HIL (the references run before it; same harness, same guards)
+           "--no-transport-floor", "--no-lean-cycle", "--no-compare-python-can"]
     proc, err, _ = interrupt_mid_run(cmd, _running("plant_emulator.plant_process"), how)
     check_interrupted(proc, err, "seat-bench", how)
     no_half_files(out)
