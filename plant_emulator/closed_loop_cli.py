@@ -74,6 +74,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="truck: the credible truck (docs/VEHICLE.md); paper: the paper's; "
                    f"default: {Scenario().vehicle}")
     add_run_arguments(sweep)
+    sweep.add_argument("--tuned", type=Path, default=None, metavar="DIR",
+                       help="each controller runs its tuned configuration from DIR, the output "
+                       "of `seat-sim tune --controllers ...` (DIR/<controller>/report.json: the "
+                       "chosen trial's configuration and, for the passive seat, its damper); "
+                       "not with --config or --plant")
     add_engine_arguments(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
@@ -133,18 +138,24 @@ def _sweep_set(args: argparse.Namespace) -> ScenarioSet:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from plant_emulator.study.sweep import run_sweep
+    from plant_emulator.study.sweep import run_sweep, tuned_configurations
 
     controllers = [c.strip() for c in args.controllers.split(",")]
     for c in controllers:
         if c not in KINDS:
             raise UsageError(f"--controllers: {c!r} is not one of {KINDS}")
     scenario_set = _sweep_set(args)
-    tables = config_tables(args.config)
-    plant = plant_values(args.plant)
+    tables = config_tables(args.config, scenario_set.vehicle)
+    plant = plant_values(args.plant, scenario_set.vehicle)
+    tuned = None
+    if args.tuned is not None:
+        if args.config is not None or args.plant:
+            raise UsageError("--tuned: each controller's configuration comes from "
+                             f"{args.tuned}; leave out --config and --plant")
+        tuned = tuned_configurations(args.tuned, controllers, scenario_set.vehicle)
     prepare_output_dir(args.out, "--out")
     with engine_from_args(args) as engine:
-        table = run_sweep(engine, scenario_set, controllers, args.out, tables, plant)
+        table = run_sweep(engine, scenario_set, controllers, args.out, tables, plant, tuned)
     print(table)
     print(f"wrote {args.out}/runs/, sweep.csv, summary.json and sweep.png "
           f"({len(scenario_set) * len(controllers)} runs)")

@@ -276,3 +276,32 @@ def test_static_equilibrium_is_a_fixed_point_and_truth_matches_the_derivatives()
     floor = (d[tm.O_CAB + 1] + (cab.cg_s_m - cab.seat_s_m) * d[tm.O_CAB + 3]
              + cab.seat_y_m * d[tm.O_CAB + 5])
     assert tr.a_s_mps2 == pytest.approx(floor, rel=1e-12)
+
+
+def test_the_shipped_seat_model_is_the_plants_air_seat() -> None:
+    """The shipped configuration states the air seat's data-sheet values as numbers (the
+    firmware does not import the plant): they must stay the plant's seat, within the file's
+    rounding, or the law's f_es is a model of another seat."""
+    from firmware_py.runtime.config import SHIPPED_CONTROLLER
+    from plant_emulator.closed_loop import truck_seat_model
+
+    shipped = SHIPPED_CONTROLLER.seat_model
+    assert shipped is not None
+    plant = truck_seat_model(SHIPPED_CONTROLLER.masses)
+    assert shipped.masses == SHIPPED_CONTROLLER.masses
+    assert shipped.spring_n_per_m == pytest.approx(plant.spring_n_per_m, rel=1e-4)
+    assert shipped.damping_ns_per_m == plant.damping_ns_per_m
+    assert (shipped.is_cubic, shipped.is_levelled) == (False, True)
+
+
+def test_other_mass_bounds_scale_the_levelled_spring() -> None:
+    from firmware_py.core.controllers import ControllerKind
+    from firmware_py.core.smc import MassBounds
+    from plant_emulator.closed_loop import controller_config, truck_seat_model
+    from plant_emulator.scenario import Scenario
+
+    masses = MassBounds(60.0, 90.0)
+    model = controller_config(ControllerKind.SMC_QFT, Scenario(vehicle="truck"), masses).seat_model
+    assert model is not None and model.masses == masses
+    assert model.spring_n_per_m == pytest.approx(truck_seat_model(masses).spring_n_per_m,
+                                                 rel=1e-4)

@@ -3,6 +3,18 @@
 A wrong field gets an error that names it (`[force_loop] pressure_bandwith_hz: unknown field;
 known: ...`), and a wrong value the dataclass's own validation message, prefixed with the
 table. See `firmware_py/data/seat-controller.toml` for the full file with defaults.
+
+Two controller configurations, and which is which:
+
+* `SHIPPED_CONTROLLER`: what a seat on a truck runs, the defaults of every field of the TOML
+  file (and of `FirmwareConfig`): SMC+QFT tuned on the credible truck's air seat
+  (docs/TUNING.md, the fair comparison of docs/STUDIES.md). A field left out of a file takes
+  its value here.
+* `PAPER_CONTROLLER`: the paper's truck's configuration (its 50-100 kg bounds, lambda 20, the
+  appendix's cubic seat model), which is `ControllerConfig()`: the core's dataclasses keep
+  the paper's values as their defaults, so the paper's reproduction and the law's tests do not
+  move when the truck's tuning does. `parse_config(data, PAPER_CONTROLLER)` reads a file
+  against it (the study engine does so on the paper's vehicle).
 """
 
 from __future__ import annotations
@@ -25,6 +37,34 @@ from firmware_py.core.estimator import EstimatorParams
 from firmware_py.core.force_loop import ForceLoopParams, ValveModel
 from firmware_py.core.safety import SafetyParams
 from firmware_py.core.smc import MassBounds, SlidingGains
+
+# --- the controller a seat ships with: SMC+QFT on the credible truck's air seat ---------------
+# The law's one mass is the suspended seat: its 20 kg frame plus the 74 % of the driver the
+# seat carries (docs/TUNING.md); bounds for drivers of 41-122 kg.
+_TRUCK_MASSES = MassBounds(mass_min_kg=50.0, mass_max_kg=110.0)
+# The air seat as its data sheet gives it (docs/VEHICLE.md): a levelled air spring at 1.3 Hz
+# whatever the load, so its rate with m_es = sqrt(50 x 110) kg is m_es (2 pi 1.3 Hz)^2; a fixed
+# 550 Ns/m damper; linear about the ride height. body_force_n bounds the seated body's own
+# dynamics (measured on the passive truck: 39 N on class C at 90 km/h; docs/TUNING.md).
+# tests/test_vehicle.py checks these against the plant's seat.
+_TRUCK_SEAT_MODEL = SeatForceModel(
+    masses=_TRUCK_MASSES, spring_n_per_m=4948.0, damping_ns_per_m=550.0, is_cubic=False,
+    is_levelled=True, body_force_n=60.0)
+SHIPPED_CONTROLLER = ControllerConfig(
+    kind=ControllerKind.SMC_QFT,
+    # follow the cab below 0.5 Hz, never ask for more than 40 mm of the +-60 mm stroke
+    reference=IsolationReference(follow_hz=0.5, stroke_budget_m=0.04),
+    masses=_TRUCK_MASSES,
+    gains=SlidingGains(lambda_per_s=10.0, eta_mps2=0.1, alpha_per_s=0.0),
+    phi_initial=0.1,
+    seat_model=_TRUCK_SEAT_MODEL,
+    # the tuned skyhook of the same seat (kind = "skyhook" only)
+    skyhook_ns_per_m=3000.0,
+    # the seat base is 0.5 m from the cab's roll centre (diagnostic only)
+    estimator=EstimatorParams(seat_lever_m=0.5),
+)
+# The paper's truck's configuration: the core's defaults (module docstring).
+PAPER_CONTROLLER = ControllerConfig()
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,13 +107,15 @@ class LoopConfig:
 @dataclass(frozen=True, slots=True)
 class FirmwareConfig:
     bus: str = "socketcan:vcan0"
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    controller: ControllerConfig = SHIPPED_CONTROLLER
     safety: SafetyParams = field(default_factory=SafetyParams)
     loop: LoopConfig = field(default_factory=LoopConfig)
     log_dir: str | None = None  # field logging (firmware_py.fieldlog.cli); None = off
 
 
-def _build(cls: type, table: dict[str, Any], where: str) -> Any:
+def _build(cls: type, table: dict[str, Any], where: str, default: Any = None) -> Any:
+    """`cls` from a TOML table; the fields it leaves out take `default`'s (an instance of
+    `cls`), or the class defaults without one."""
     if not isinstance(table, dict):
         raise ConfigError(f"[{where}]: must be a table, got {table!r}")
     known = {f.name for f in dataclasses.fields(cls)}
@@ -81,7 +123,7 @@ def _build(cls: type, table: dict[str, Any], where: str) -> Any:
         if key not in known:
             raise ConfigError(f"[{where}] {key}: unknown field; known: {', '.join(sorted(known))}")
     try:
-        return cls(**table)
+        return dataclasses.replace(default, **table) if default is not None else cls(**table)
     except ConfigError as err:
         raise ConfigError(f"[{where}] {err}") from None
     except TypeError as err:
@@ -92,8 +134,13 @@ _TOP = {"bus", "controller", "masses", "gains", "reference", "seat_model", "esti
         "valve", "force_loop", "safety", "loop", "log_dir"}
 
 
-def parse_config(data: dict[str, Any]) -> FirmwareConfig:
+def parse_config(data: dict[str, Any], defaults: ControllerConfig = SHIPPED_CONTROLLER
+                 ) -> FirmwareConfig:
     """Build the configuration from a parsed TOML document.
+
+    defaults: what a controller field left out takes (`SHIPPED_CONTROLLER`, the shipped file's
+        values; `PAPER_CONTROLLER` for the paper's truck). The seat model always takes the
+        document's [masses].
 
     Raises:
         ConfigError: unknown table or field, or a value out of its domain (named).
@@ -102,34 +149,46 @@ def parse_config(data: dict[str, Any]) -> FirmwareConfig:
         if key not in _TOP:
             raise ConfigError(f"{key}: unknown table or key; known: {', '.join(sorted(_TOP))}")
     ctl = dict(data.get("controller", {}))
-    kind_name = ctl.pop("kind", "smc_qft")
+    kind_name = ctl.pop("kind", defaults.kind.value)
     kinds = [k.value for k in ControllerKind]
     require(kind_name in kinds, "[controller] kind", f"one of {kinds}", kind_name)
-    skyhook = ctl.pop("skyhook_ns_per_m", 2500.0)
-    phi_initial = ctl.pop("phi_initial", 0.1)
+    skyhook = ctl.pop("skyhook_ns_per_m", defaults.skyhook_ns_per_m)
+    phi_initial = ctl.pop("phi_initial", defaults.phi_initial)
     if ctl:
         raise ConfigError(f"[controller] {next(iter(ctl))}: unknown field; known: kind, "
                           "phi_initial, skyhook_ns_per_m")
-    ref = dict(data.get("reference", {"kind": "isolation"}))
-    ref_kind = ref.pop("kind", "isolation")
-    if ref_kind == "isolation":
-        reference: SineReference | IsolationReference = _build(IsolationReference, ref,
-                                                                "reference")
-    elif ref_kind == "sine":
-        reference = _build(SineReference, ref, "reference")
-    else:
-        raise ConfigError(f"[reference] kind: must be 'isolation' or 'sine', got {ref_kind!r}")
-    masses = _build(MassBounds, data.get("masses", {}), "masses")
+    reference: SineReference | IsolationReference = defaults.reference
+    if "reference" in data:
+        if not isinstance(data["reference"], dict):
+            raise ConfigError(f"[reference]: must be a table, got {data['reference']!r}")
+        ref = dict(data["reference"])
+        ref_kind = ref.pop("kind", "isolation")
+        # the defaults' reference is the base of a table of its own kind only
+        if ref_kind == "isolation":
+            reference = _build(IsolationReference, ref, "reference",
+                               reference if isinstance(reference, IsolationReference) else None)
+        elif ref_kind == "sine":
+            reference = _build(SineReference, ref, "reference",
+                               reference if isinstance(reference, SineReference) else None)
+        else:
+            raise ConfigError(f"[reference] kind: must be 'isolation' or 'sine', got "
+                              f"{ref_kind!r}")
+    masses = _build(MassBounds, data.get("masses", {}), "masses", defaults.masses)
     seat_model_table = dict(data.get("seat_model", {}))
-    seat_model = _build(SeatForceModel, {**seat_model_table, "masses": masses}, "seat_model") \
-        if seat_model_table else None
+    seat_model = defaults.seat_model
+    if seat_model_table or (seat_model is not None and seat_model.masses != masses):
+        base_model = seat_model or SeatForceModel(masses=masses)
+        seat_model = _build(SeatForceModel, {**seat_model_table, "masses": masses},
+                            "seat_model", base_model)
     controller = ControllerConfig(
         kind=ControllerKind(kind_name), reference=reference, masses=masses,
-        gains=_build(SlidingGains, data.get("gains", {}), "gains"),
+        gains=_build(SlidingGains, data.get("gains", {}), "gains", defaults.gains),
         phi_initial=phi_initial, seat_model=seat_model, skyhook_ns_per_m=skyhook,
-        estimator=_build(EstimatorParams, data.get("estimator", {}), "estimator"),
-        valve=_build(ValveModel, data.get("valve", {}), "valve"),
-        force_loop=_build(ForceLoopParams, data.get("force_loop", {}), "force_loop"),
+        estimator=_build(EstimatorParams, data.get("estimator", {}), "estimator",
+                         defaults.estimator),
+        valve=_build(ValveModel, data.get("valve", {}), "valve", defaults.valve),
+        force_loop=_build(ForceLoopParams, data.get("force_loop", {}), "force_loop",
+                          defaults.force_loop),
     )
     bus = data.get("bus", "socketcan:vcan0")
     require(isinstance(bus, str) and bool(bus.strip()), "bus",
@@ -143,6 +202,40 @@ def parse_config(data: dict[str, Any]) -> FirmwareConfig:
         loop=_build(LoopConfig, data.get("loop", {}), "loop"),
         log_dir=log_dir,
     )
+
+
+CONTROLLER_TABLES = ("controller", "reference", "masses", "gains", "seat_model", "estimator",
+                     "valve", "force_loop")
+
+
+def controller_tables(config: ControllerConfig) -> dict[str, dict[str, Any]]:
+    """`config` as the TOML tables `parse_config` reads back to it, every field written (so
+    that a file made from it means the same whatever the defaults it is later read against).
+
+    Raises:
+        ConfigError: phi_initial None (eq. 20's phi(0)): the file format has no spelling for
+            it, and leaving it out would read back as the defaults' phi(0).
+    """
+
+    def table(obj: Any, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+        return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)
+                if f.name not in skip}
+
+    c = config
+    if c.phi_initial is None:
+        raise ConfigError("[controller] phi_initial: None (eq. 20) cannot be written to a file")
+    ctl: dict[str, Any] = {"kind": c.kind.value, "skyhook_ns_per_m": c.skyhook_ns_per_m,
+                           "phi_initial": c.phi_initial}
+    ref_kind = "sine" if isinstance(c.reference, SineReference) else "isolation"
+    out: dict[str, dict[str, Any]] = {
+        "controller": ctl, "reference": {"kind": ref_kind, **table(c.reference)},
+        "masses": table(c.masses), "gains": table(c.gains)}
+    # no seat model: the controller's own, the paper's appendix seat with these masses
+    model = c.seat_model or SeatForceModel(masses=c.masses)
+    out["seat_model"] = table(model, skip=("masses",))
+    out.update({"estimator": table(c.estimator), "valve": table(c.valve),
+                "force_loop": table(c.force_loop)})
+    return out
 
 
 def load_config(path: str | Path | None) -> FirmwareConfig:

@@ -11,7 +11,7 @@ from typing import Any
 
 from firmware_py.core.errors import ConfigError, UsageError
 from firmware_py.runtime.config import parse_config
-from plant_emulator.study.sets import PLANT_FIELDS
+from plant_emulator.study.sets import plant_fields
 
 # what of a seat-controller TOML does not change a simulated run (and so stays out of the
 # run's identity): the bus, the real-time loop's settings, the field log
@@ -42,15 +42,19 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
                    "is each run's own; e.g. a tuned best.toml)")
     p.add_argument("--plant", action="append", default=[], metavar="FIELD=VALUE",
                    help="set a plant parameter for every run, e.g. "
-                   "truck.seat_damping_ns_per_m=1200 (the passive seat's damper; repeatable)")
+                   "seat.damping_ns_per_m=1200 (the credible truck's seat damper; on the "
+                   "paper's truck truck.seat_damping_ns_per_m; repeatable)")
 
 
-def config_tables(path: Path | None) -> dict[str, Any]:
-    """The TOML tables of a seat-controller configuration, checked by its own loader.
+def config_tables(path: Path | None, vehicle: str) -> dict[str, Any]:
+    """The TOML tables of a seat-controller configuration, checked by its own loader against
+    `vehicle`'s configuration (what the fields it leaves out take in a run).
 
     Raises:
         ConfigError: unreadable, not TOML, or a field the firmware would refuse (named).
     """
+    from plant_emulator.closed_loop import vehicle_controller
+
     if path is None:
         return {}
     try:
@@ -60,45 +64,49 @@ def config_tables(path: Path | None) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"--config {path}: not valid TOML: {err}") from err
     try:
-        parse_config(data)
+        parse_config(data, vehicle_controller(vehicle))
     except ConfigError as err:
         raise ConfigError(f"--config {path}: {err}") from None
     return {k: v for k, v in data.items() if k not in NOT_SIMULATED}
 
 
-def plant_values(items: list[str]) -> tuple[tuple[str, float], ...]:
-    """--plant FIELD=VALUE pairs, checked against the plant's fields and its validation.
+def plant_values(items: list[str], vehicle: str) -> tuple[tuple[str, float], ...]:
+    """--plant FIELD=VALUE pairs, checked against `vehicle`'s plant fields and validation.
 
     Raises:
         UsageError: not FIELD=VALUE, an unknown field, or a value the plant refuses.
     """
+    known = plant_fields(vehicle)
     out: dict[str, float] = {}
     for item in items:
         field, sep, value = item.partition("=")
         if not sep:
             raise UsageError(f"--plant {item!r}: expected FIELD=VALUE")
-        if field not in PLANT_FIELDS:
-            raise UsageError(f"--plant {field}: unknown field; known: {', '.join(PLANT_FIELDS)}")
+        if field not in known:
+            raise UsageError(f"--plant {field}: unknown field of the {vehicle} vehicle; known: "
+                             f"{', '.join(known)}")
         try:
             out[field] = float(value)
         except ValueError:
             raise UsageError(f"--plant {field}: not a number: {value!r}") from None
     values = tuple(sorted(out.items()))
-    _check_plant(values)
+    _check_plant(values, vehicle)
     return values
 
 
-def _check_plant(values: tuple[tuple[str, float], ...]) -> None:
+def _check_plant(values: tuple[tuple[str, float], ...], vehicle: str) -> None:
+    """Each value through its part's own validation, on `vehicle`'s parameters."""
     import dataclasses
 
-    from plant_emulator.physics.model import PlantParams
+    from plant_emulator.scenario import Scenario, plant_params_for
 
-    params = PlantParams()
-    parts: dict[str, Any] = {"truck": params.truck, "hydraulics": params.hydraulics}
+    params = plant_params_for(Scenario(vehicle=vehicle), False)
+    parts: dict[str, Any] = {}
     for field, value in values:
         part, name = field.split(".", 1)
         try:
-            parts[part] = dataclasses.replace(parts[part], **{name: value})
+            parts[part] = dataclasses.replace(parts.get(part, getattr(params, part)),
+                                              **{name: value})
         except ConfigError as err:
             raise UsageError(f"--plant {part}.{err}") from None
 
@@ -201,9 +209,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             args.holdout_runs or 3 * tuning.runs, name=f"{tuning.name}-holdout")
     if holdout.describe() == tuning.describe():
         raise UsageError("--holdout: the held-out set is the tuning set (give another seed)")
-    base = config_tables(args.config)
+    if holdout.vehicle != tuning.vehicle:
+        raise UsageError(f"--holdout: the held-out set runs the {holdout.vehicle} vehicle, the "
+                         f"tuning set the {tuning.vehicle}: judge a configuration where it was "
+                         "tuned")
+    base = config_tables(args.config, tuning.vehicle)
     overrides = load_space_file(args.space)
-    spaces = {k: space_for(k, overrides.get(k)) for k in kinds}
+    spaces = {k: space_for(k, overrides.get(k), tuning.vehicle) for k in kinds}
     prepare_output_dir(args.out, "--out")
     storage = args.storage or f"sqlite:///{(args.out / 'study.db').resolve()}"
     with engine_from_args(args) as engine:

@@ -5,7 +5,7 @@ set, which no tuning saw. One table says which configuration each row comes from
 Same budget: the same number of complete trials, the same sampler and seed, the same objective
 and constraints, the same tuning scenarios (common random numbers: every controller meets the
 same drivers, roads and errors). What differs is only what each controller can tune (its
-search space, `space.SPACES`): the passive seat has one parameter, its damper; that is the
+search space, `space.spaces(vehicle)`): the passive seat has one parameter, its damper; that is the
 passive seat's whole design freedom, not a handicap of the comparison.
 """
 
@@ -22,7 +22,7 @@ from plant_emulator.study.report import histogram
 from plant_emulator.study.sets import ScenarioSet
 from plant_emulator.study.space import SearchSpace
 from plant_emulator.study.summary import json_safe, stats
-from plant_emulator.study.tune import Objective, TuneOutcome, tune
+from plant_emulator.study.tune import Objective, TuneOutcome, defaults_label, tune
 
 
 def compare(engine: Engine, out: Path, spaces: dict[str, SearchSpace],
@@ -48,7 +48,8 @@ def compare(engine: Engine, out: Path, spaces: dict[str, SearchSpace],
         else:
             rows.append({"controller": o.kind, "configuration": "tuned: no feasible trial",
                          **stats([])})
-        rows.append({"controller": o.kind, "configuration": "firmware defaults",
+        rows.append({"controller": o.kind,
+                     "configuration": defaults_label(scenario_set.vehicle),
                      **stats(o.default_rows)})
     table = compare_table(rows, objective, scenario_set, holdout_set, trials)
     write_atomic(out / "compare.md", table + "\n")

@@ -1,8 +1,10 @@
 """One run of a study: its full description, its identity, and the function a worker runs.
 
 A `RunSpec` is a scenario draw (sets.ScenarioDraw), a controller with its configuration (the
-TOML tables `seat-controller --config` reads, as JSON) and, for the passive seat, its hardware
-(`plant_values`: the seat's damper). `execute_run` turns it into one dataset row through
+TOML tables `seat-controller --config` reads, as JSON, over the draw's vehicle's configuration:
+`closed_loop.vehicle_controller`, the shipped one on the credible truck, the paper's on the
+paper's truck) and, for the passive seat, its hardware (`plant_values`: the seat's damper).
+`execute_run` turns it into one dataset row through
 `plant_emulator.closed_loop.run_closed_loop`, the firmware's real `ControllerApp` in-process:
 there is no second simulation path.
 
@@ -38,7 +40,9 @@ from plant_emulator.physics.truck_model import TruckPlantParams
 from plant_emulator.scenario import Scenario, plant_params_for
 from plant_emulator.study.sets import ScenarioDraw
 
-ENGINE_VERSION = 1
+# 2: a run's configuration is read against its vehicle's (version 1 read every run against the
+# firmware's defaults, which were the paper truck's)
+ENGINE_VERSION = 2
 
 # plant_metrics' figures, in its order: every row has them (None when the run failed)
 METRICS = ("seat_aw_mps2", "floor_aw_mps2", "seat_vdv", "seat_percent", "seat_a8_mps2",
@@ -60,7 +64,7 @@ def canonical_json(value: Any) -> str:
 @dataclass(frozen=True, slots=True)
 class RunSpec:
     """One run (module docstring). `config_json`: the controller's TOML tables as JSON, without
-    [controller] kind (that is `controller`); "{}" is the firmware's defaults."""
+    [controller] kind (that is `controller`); "{}" is the vehicle's configuration."""
 
     draw: ScenarioDraw
     controller: str
@@ -141,13 +145,13 @@ def failed_row(spec: RunSpec, status: str, error: str, run_s: float = math.nan,
 def execute_run(spec: RunSpec) -> dict[str, Any]:
     """Run `spec` and return its row; a run that raises or gives a non-finite figure is a row
     with status "failed" and the error, never an exception (the study records it)."""
-    from plant_emulator.closed_loop import run_closed_loop
+    from plant_emulator.closed_loop import run_closed_loop, vehicle_controller
 
     worker = f"{socket.gethostname()}:{os.getpid()}"
     started = time.perf_counter()
     try:
         kind = ControllerKind(spec.controller)
-        firmware = parse_config(spec.config_tables())
+        firmware = parse_config(spec.config_tables(), vehicle_controller(spec.draw.vehicle))
         result = run_closed_loop(spec.scenario(), kind, firmware.controller,
                                  command_delay_s=spec.draw.command_delay_s,
                                  sensors=spec.sensors(), safety=firmware.safety,

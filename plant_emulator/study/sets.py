@@ -6,7 +6,7 @@ from a distribution, or a grid of values that every draw is repeated over:
     name = "robustness"
     seed = 2024                 # every random draw of the set comes from this
     runs = 200                  # random draws (each repeated over the grid, if any)
-    vehicle = "paper"           # the truck (plant_emulator.scenario); "paper" for now
+    vehicle = "truck"           # plant_emulator.scenario's: "truck" or "paper" (left out)
     duration_s = 10.0           # fixed
     driver_mass_kg = { uniform = [50.0, 120.0] }
     road = { choices = { iso = 0.8, bump = 0.1, pothole = 0.1 } }
@@ -16,7 +16,7 @@ from a distribution, or a grid of values that every draw is repeated over:
     accel_noise_mps2 = { uniform = [0.02, 0.1] }
     accel_bias_mps2 = { normal = [0.0, 0.05] }
     [plant_error]               # relative half-widths: factor ~ U(1 - e, 1 + e)
-    "truck.sprung_mass_kg" = 0.1
+    "chassis.sprung_mass_kg" = 0.1   # the fields of the set's vehicle (`plant_fields`)
 
 Distributions: a bare value or `{ value = x }` (fixed), `{ uniform = [lo, hi] }`,
 `{ loguniform = [lo, hi] }`, `{ normal = [mean, std] }`, `{ choices = [a, b] }` or
@@ -149,9 +149,6 @@ def plant_fields(vehicle: str) -> tuple[str, ...]:
             if f.type in ("float", float) and name not in _DRIVER_MASS_FIELDS:
                 out.append(name)
     return tuple(out)
-
-
-PLANT_FIELDS = plant_fields("paper")  # the paper's truck's (kept for its tests and defaults)
 
 
 @dataclass(frozen=True, slots=True)
@@ -359,6 +356,8 @@ def parse_set(data: dict[str, Any], source: str = "") -> ScenarioSet:
     require(isinstance(name, str) and name.strip() != "", "name", "a non-empty string", name)
     _seed("seed", data["seed"])
     require_int("runs", data["runs"], 1)
+    # left out: the paper's truck, what every set meant before sets could name the vehicle (a
+    # file written then keeps its meaning; a new one names its vehicle)
     vehicle = data.get("vehicle", "paper")
     require(vehicle in VEHICLES, "vehicle", f"one of {VEHICLES}", vehicle)
     description = data.get("description", "")

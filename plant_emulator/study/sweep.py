@@ -27,27 +27,70 @@ _GRID_LABELS = {"road_class": "class", "speed_kmh": "km/h", "driver_mass_kg": "k
                 "scenario_seed": "seed"}
 
 
-def sweep_specs(scenario_set: ScenarioSet, controllers: list[str],
-                config_tables: dict[str, Any] | None = None,
-                plant_values: tuple[tuple[str, float], ...] = ()) -> list[RunSpec]:
-    """One run per (scenario, controller), in set order; every controller sees the same
-    scenarios (common random numbers). `config_tables`: seat-controller TOML tables for all of
-    them ([controller] kind left out: each row's controller is its own)."""
+Configured = tuple[dict[str, Any], tuple[tuple[str, float], ...]]
+
+
+def _config_json(config_tables: dict[str, Any] | None) -> str:
     tables = dict(config_tables or {})
     ctl = dict(tables.pop("controller", {}))
     ctl.pop("kind", None)
     if ctl:
         tables["controller"] = ctl
-    config = canonical_json(tables)
-    return [RunSpec(draw, c, config, plant_values)
+    return canonical_json(tables)
+
+
+def sweep_specs(scenario_set: ScenarioSet, controllers: list[str],
+                config_tables: dict[str, Any] | None = None,
+                plant_values: tuple[tuple[str, float], ...] = (),
+                per_controller: dict[str, Configured] | None = None) -> list[RunSpec]:
+    """One run per (scenario, controller), in set order; every controller sees the same
+    scenarios (common random numbers). `config_tables`: seat-controller TOML tables for all of
+    them ([controller] kind left out: each row's controller is its own); `per_controller`:
+    (tables, plant values) of a controller that has its own (its tuned configuration)."""
+    own = {c: (_config_json(t), p) for c, (t, p) in (per_controller or {}).items()}
+    common = (_config_json(config_tables), plant_values)
+    return [RunSpec(draw, c, *own.get(c, common))
             for draw in scenario_set.draws() for c in controllers]
+
+
+def tuned_configurations(folder: Path, controllers: list[str], vehicle: str
+                         ) -> dict[str, Configured]:
+    """Each controller's tuned configuration from a `seat-sim tune` output (folder/<controller>/
+    report.json: the chosen trial's tables and plant values, exactly as its runs had them).
+
+    Raises:
+        UsageError: a controller without a chosen trial there, or tuned on another vehicle.
+    """
+    from firmware_py.core.errors import UsageError
+
+    out: dict[str, Configured] = {}
+    for c in controllers:
+        path = folder / c / "report.json"
+        try:
+            report = json.loads(path.read_text())
+        except OSError as err:
+            raise UsageError(f"--tuned {folder}: {c}: {path}: {err.strerror or err} (a "
+                             f"`seat-sim tune --controllers ...{c}...` output)") from err
+        except ValueError as err:
+            raise UsageError(f"--tuned {folder}: {path}: not valid JSON: {err}") from err
+        chosen = report.get("chosen") or {}
+        if "config" not in chosen:
+            raise UsageError(f"--tuned {folder}: {path}: no chosen trial with its configuration "
+                             "(no feasible trial, or a report from before they were written)")
+        tuned_on = (report.get("set") or {}).get("vehicle")
+        if tuned_on != vehicle:
+            raise UsageError(f"--tuned {folder}: {c} was tuned on the {tuned_on} vehicle, this "
+                             f"sweep runs the {vehicle}")
+        out[c] = (chosen["config"], tuple((f, float(v)) for f, v in chosen["plant_values"]))
+    return out
 
 
 def run_sweep(engine: Engine, scenario_set: ScenarioSet, controllers: list[str], out: Path,
               config_tables: dict[str, Any] | None = None,
-              plant_values: tuple[tuple[str, float], ...] = ()) -> str:
+              plant_values: tuple[tuple[str, float], ...] = (),
+              per_controller: dict[str, Configured] | None = None) -> str:
     """Run the sweep into `out` (module docstring); returns the summary table's text."""
-    specs = sweep_specs(scenario_set, controllers, config_tables, plant_values)
+    specs = sweep_specs(scenario_set, controllers, config_tables, plant_values, per_controller)
     dataset = RunDataset(out / "runs")
     rows = engine.run(specs, dataset, desc=f"sweep {scenario_set.name}")
     # a stored row keeps the provenance of the study that ran it first; this sweep's own

@@ -284,25 +284,39 @@ def importances(study: Any) -> dict[str, float] | str:
         return f"not computed: {type(err).__name__}: {err}"
 
 
+def defaults_label(vehicle: str) -> str:
+    """What the untuned configuration of `vehicle` is called in reports."""
+    return ("firmware defaults" if vehicle == "truck"
+            else f"the {vehicle} vehicle's defaults")
+
+
 def tuned_toml(kind: str, tables: dict[str, Any], plant: tuple[tuple[str, float], ...],
-               header: list[str]) -> str:
-    """The seat-controller TOML of a configuration, checked by the firmware's loader.
+               header: list[str], vehicle: str) -> str:
+    """The seat-controller TOML of a configuration, every controller field written (the
+    tables over `vehicle`'s configuration, as the runs had them), checked by the firmware's
+    loader: it means the same whatever the firmware's defaults.
 
     Raises:
         ConfigError: the loader refuses it (a bug here: the runs were made from the same
             tables by the same loader).
     """
-    settings = {"controller": {"kind": kind, **tables.get("controller", {})},
-                **{k: v for k, v in tables.items() if k != "controller"}}
+    from firmware_py.runtime.config import controller_tables
+    from plant_emulator.closed_loop import vehicle_controller
+
+    defaults = vehicle_controller(vehicle)
+    settings = json.loads(json.dumps(tables))
+    settings.setdefault("controller", {})["kind"] = kind
+    full = parse_config(settings, defaults).controller
     lines = [f"# {h}" for h in header]
     if plant:
         lines.append("# The passive seat's hardware (not a controller setting; `seat-sim sweep "
                      "--plant` sets it):")
         lines += [f"#   {field} = {value!r}" for field, value in plant]
-    lines.append("# Fields not written take the firmware's defaults "
-                 "(firmware_py/data/seat-controller.toml).")
-    text = "\n".join(lines) + "\n\n" + to_toml(settings)
-    parse_config(tomllib.loads(text))
+    lines.append(f"# Tuned on the {vehicle} vehicle; every controller field is written.")
+    text = "\n".join(lines) + "\n\n" + to_toml(controller_tables(full))
+    # (compared as tables: "no seat model" and the paper's model written out are the same)
+    if controller_tables(parse_config(tomllib.loads(text)).controller) != controller_tables(full):
+        raise AssertionError("best.toml does not read back to the configuration it was made of")
     return text
 
 
@@ -312,6 +326,9 @@ def tune(engine: Engine, out: Path, kind: str, scenario_set: ScenarioSet,
          dataset: RunDataset, seed: int = 0, choose_trial: int | None = None) -> TuneOutcome:
     """Tune `kind` into `out` (module docstring): study, best.toml, report.json, figures."""
     started = time.perf_counter()
+    if space.vehicle != scenario_set.vehicle:
+        raise UsageError(f"the search space is the {space.vehicle} vehicle's, the set "
+                         f"{scenario_set.name!r} runs the {scenario_set.vehicle}")
     space.check(base_tables)
     out.mkdir(parents=True, exist_ok=True)
     study = open_study(storage, study_name, kind, scenario_set, objective, space, base_tables,
@@ -343,11 +360,12 @@ def tune(engine: Engine, out: Path, kind: str, scenario_set: ScenarioSet,
         trial = study.trials[chosen]
         tables = trial.user_attrs["config"]
         plant = tuple((f, float(v)) for f, v in trial.user_attrs["plant_values"])
-        report["chosen"] = {"trial": chosen, "params": trial.params,
+        report["chosen"] = {"trial": chosen, "params": trial.params, "config": tables,
+                            "plant_values": [list(v) for v in plant],
                             **{k: trial.user_attrs.get(k) for k in (
                                 "comfort", "power_w", "force_peak_max_n", "power_max_w",
                                 "endstop_hits", "not_ok_runs", "feasible")}}
-        # the chosen configuration and the firmware's defaults, on scenarios never tuned on
+        # the chosen configuration and the vehicle's defaults, on scenarios never tuned on
         specs = (_trial_specs(kind, holdout_set, tables, plant, chosen, "tuned")
                  + _trial_specs(kind, holdout_set, base_tables_without_kind(base_tables), (),
                                 None, "default"))
@@ -357,7 +375,8 @@ def tune(engine: Engine, out: Path, kind: str, scenario_set: ScenarioSet,
         holdout = stats(holdout_rows)
         report["holdout"] = {"tuned": holdout, "default": stats(default_rows)}
         histogram({f"{kind} tuned (trial {chosen})": holdout_rows,
-                   f"{kind} firmware defaults": default_rows}, objective.metric,
+                   f"{kind} {defaults_label(scenario_set.vehicle)}": default_rows},
+                  objective.metric,
                   out / "holdout.png",
                   f"held-out set {holdout_set.name}: {len(holdout_set)} scenarios, never "
                   "tuned on")
@@ -374,7 +393,7 @@ def tune(engine: Engine, out: Path, kind: str, scenario_set: ScenarioSet,
             f"{holdout['runs_with_endstop_hits']}, failed/lost {holdout['failed']}/"
             f"{holdout['lost']}"]
         best_toml = out / "best.toml"
-        write_atomic(best_toml, tuned_toml(kind, tables, plant, header))
+        write_atomic(best_toml, tuned_toml(kind, tables, plant, header, scenario_set.vehicle))
     else:
         report["chosen"] = None
         report["note"] = "no feasible trial: no best.toml written"
