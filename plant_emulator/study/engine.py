@@ -30,7 +30,7 @@ import math
 import os
 import signal
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from firmware_py.core.errors import UnavailableError, UsageError
@@ -51,6 +51,52 @@ def _interrupts_ignored() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def _interrupt_latch() -> Iterator[Callable[[], None]]:
+    """Remember a SIGINT or SIGTERM while a study runs; yields the check the run loop calls.
+
+    The handlers act as before (KeyboardInterrupt; the command's Terminated), except while
+    the main thread is inside a `__del__`: Python prints an exception raised there with its
+    traceback and drops it, and the study would run on to the end as if never interrupted
+    (Dask's `Future.__del__` runs in the loop every time a finished run's future is let go;
+    a Ctrl-C landed there in tests/test_study.py's interrupt test). The signal is then only
+    latched, and the check, right after, runs the handler. Only handlers that are Python
+    callables are wrapped (a default SIGTERM still kills the process)."""
+    caught: list[int] = []
+    if not threading_is_main():
+        yield lambda: None
+        return
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def handle(signum: int, frame: Any) -> None:
+        handler = previous[signal.Signals(signum)]
+        if callable(handler):
+            handler(signum, frame)
+
+    def latch(signum: int, frame: Any) -> None:
+        f = frame
+        while f is not None:
+            if f.f_code.co_name == "__del__":
+                caught.append(signum)  # raised here, it would be dropped: check() raises it
+                return
+            f = f.f_back
+        handle(signum, frame)
+
+    def check() -> None:
+        if caught:
+            handle(caught.pop(0), None)
+
+    try:
+        for sig, handler in previous.items():
+            if callable(handler):
+                signal.signal(sig, latch)
+        yield check
+    finally:
+        for sig, handler in previous.items():
+            if callable(handler):
+                signal.signal(sig, handler)
 
 
 def _dask() -> Any:
@@ -188,9 +234,12 @@ class Engine:
         done: Any = None  # as_completed needs a client: made at the first submit
         failed = 0
         counts = self.counts = {"ran": 0, "reused": 0, "not_ok": 0}
+        latch = _interrupt_latch()
+        check_interrupt = latch.__enter__()
         try:
             exhausted = False
             while True:
+                check_interrupt()
                 window = self.window
                 while not exhausted and len(futures) < window:
                     spec = next(source, None)
@@ -218,6 +267,7 @@ class Engine:
                 if not futures:
                     break
                 future, result = next(done)
+                check_interrupt()
                 run_id = futures.pop(future)
                 specs_of_run = waiting.pop(run_id)
                 if future.status != "finished":  # the scheduler gave up on it (KilledWorker)
@@ -238,6 +288,7 @@ class Engine:
                     bar.update(1)
                     yield spec, row
         finally:
+            latch.__exit__(None, None, None)
             bar.close()
             if futures:
                 self.client.cancel(list(futures), force=True)
