@@ -4,8 +4,10 @@
 Each candidate runs on the same few scenarios (ISO 8608 class C at 60 and 90 km/h, drivers of
 50 and 100 kg: the extremes of the target's conditions, seed 1) with the real-time command
 delay, and is scored by its mean SEAT %; a candidate with any end-stop hit is disqualified.
-The winners are what `plant_emulator.closed_loop` sets (TRUCK_SKYHOOK_NS_PER_M, TRUCK_GAINS,
-TRUCK_REFERENCE); docs/TUNING.md quotes this script's output.
+Its winners were the first shipped truck configuration (`firmware_py.runtime.config.
+SHIPPED_CONTROLLER`, the [controller] skyhook_ns_per_m, [gains] and [reference] of
+firmware_py/data/seat-controller.toml); docs/TUNING.md quotes this script's output. The fair
+comparison (`seat-sim tune --controllers ...`, docs/studies/compare-truck) tunes with Optuna.
 
     python scripts/tune_truck.py [--duration 8] [--delay-us 570] [--jobs 2]
 

@@ -341,3 +341,33 @@ def test_a_failed_run_or_an_end_stop_makes_a_trial_infeasible() -> None:
     result = objective.evaluate([ok, failed])
     assert not result["feasible"] and result["not_ok_runs"] == 1
     assert Objective(two_objective=True).evaluate([ok])["values"] == [6.0, 300.0]
+
+
+def test_a_sweep_takes_each_controllers_tuned_configuration(tmp_path) -> None:
+    """`seat-sim sweep --tuned`: best.toml's tables (complete, so they keep their meaning if
+    the shipped defaults change) and the passive seat's damper from report.json; a folder
+    tuned on the other vehicle is refused."""
+    from firmware_py.core.errors import UsageError
+    from plant_emulator.study.sweep import sweep_specs, tuned_configurations
+    from plant_emulator.study.tune import tuned_toml
+
+    plant = (("seat.damping_ns_per_m", 1234.0),)
+    for kind, tables, values in (("passive", {}, plant),
+                                 ("smc_qft", {"gains": {"lambda_per_s": 33.0}}, ())):
+        (tmp_path / kind).mkdir()
+        (tmp_path / kind / "best.toml").write_text(tuned_toml(kind, tables, values, [], "truck"))
+        (tmp_path / kind / "report.json").write_text(json.dumps(
+            {"set": {"vehicle": "truck"}, "chosen": {"plant_values": [list(v) for v in values]}}))
+    tuned = tuned_configurations(tmp_path, ["passive", "smc_qft"], "truck")
+    assert tuned["passive"][1] == plant and tuned["smc_qft"][1] == ()
+    assert tuned["smc_qft"][0]["gains"]["lambda_per_s"] == 33.0
+    assert tuned["smc_qft"][0]["masses"] == {"mass_min_kg": 50.0, "mass_max_kg": 110.0}
+    grid = parse_set({"name": "g", "seed": 1, "runs": 1, "vehicle": "truck", "duration_s": 1.0})
+    specs = {s.controller: s for s in sweep_specs(grid, ["passive", "smc_qft"],
+                                                  per_controller=tuned)}
+    assert specs["passive"].plant_values == plant
+    assert json.loads(specs["smc_qft"].config_json)["gains"]["lambda_per_s"] == 33.0
+    with pytest.raises(UsageError, match="tuned on the truck vehicle"):
+        tuned_configurations(tmp_path, ["passive"], "paper")
+    with pytest.raises(UsageError, match="skyhook"):
+        tuned_configurations(tmp_path, ["skyhook"], "truck")

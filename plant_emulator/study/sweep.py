@@ -55,13 +55,18 @@ def sweep_specs(scenario_set: ScenarioSet, controllers: list[str],
 
 def tuned_configurations(folder: Path, controllers: list[str], vehicle: str
                          ) -> dict[str, Configured]:
-    """Each controller's tuned configuration from a `seat-sim tune` output (folder/<controller>/
-    report.json: the chosen trial's tables and plant values, exactly as its runs had them).
+    """Each controller's tuned configuration from a `seat-sim tune` output: folder/<controller>/
+    best.toml (every controller field written, so it means what it meant when tuned even if
+    the shipped defaults have changed since) and, from report.json, the chosen trial's plant
+    values (the passive seat's damper, which best.toml states only in a comment).
 
     Raises:
         UsageError: a controller without a chosen trial there, or tuned on another vehicle.
     """
-    from firmware_py.core.errors import UsageError
+    import tomllib
+
+    from firmware_py.core.errors import ConfigError, UsageError
+    from plant_emulator.study.cli import config_tables
 
     out: dict[str, Configured] = {}
     for c in controllers:
@@ -74,14 +79,25 @@ def tuned_configurations(folder: Path, controllers: list[str], vehicle: str
         except ValueError as err:
             raise UsageError(f"--tuned {folder}: {path}: not valid JSON: {err}") from err
         chosen = report.get("chosen") or {}
-        if "config" not in chosen:
-            raise UsageError(f"--tuned {folder}: {path}: no chosen trial with its configuration "
-                             "(no feasible trial, or a report from before they were written)")
+        best = folder / c / "best.toml"
+        if not chosen or not best.is_file():
+            raise UsageError(f"--tuned {folder}: {c}: no chosen trial (no feasible trial: "
+                             f"{path} has no 'chosen', or {best} is missing)")
         tuned_on = (report.get("set") or {}).get("vehicle")
         if tuned_on != vehicle:
             raise UsageError(f"--tuned {folder}: {c} was tuned on the {tuned_on} vehicle, this "
                              f"sweep runs the {vehicle}")
-        out[c] = (chosen["config"], tuple((f, float(v)) for f, v in chosen["plant_values"]))
+        try:
+            kind = tomllib.loads(best.read_text()).get("controller", {}).get("kind")
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"--tuned {best}: not valid TOML: {err}") from err
+        if kind != c:
+            raise UsageError(f"--tuned {best}: its [controller] kind is {kind!r}, not {c!r}")
+        plant = chosen.get("plant_values")
+        if plant is None:  # a report from before plant_values were written: the params
+            plant = [(k[len("plant."):], v) for k, v in chosen.get("params", {}).items()
+                     if k.startswith("plant.")]
+        out[c] = (config_tables(best, vehicle), tuple((f, float(v)) for f, v in plant))
     return out
 
 
