@@ -26,6 +26,7 @@ from hil_util import (
     Wait,
     WaitLine,
     hil_skip_reason,
+    paper_controller,
     run_hil,
 )
 
@@ -79,7 +80,8 @@ def _row(name: str, r: PlanResult, ctl: str, plant: str) -> dict[str, Any]:
 def _lockstep_run(base: Path, name: str, args: list[str]) -> dict[str, Any]:
     out = base / name.replace(" ", "_").replace("%", "pc").replace("@", "at").replace("/", "")
     r = run_hil(out, [
-        Start("ctl", "controller", ["--mode", "lockstep"]), WaitLine("ctl", CTL_READY),
+        Start("ctl", "controller", [*paper_controller(out), "--mode", "lockstep"]),
+        WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*PAPER, "--mode", "lockstep", "--duration", str(LOCKSTEP_S),
                                  *args]),
         Wait("plant"), Wait("ctl", 30.0)])
@@ -147,14 +149,16 @@ REALTIME_S = 3.0
 # SCHED_FIFO for both processes: this shared VM is loaded by other jobs, and a realtime HIL at
 # normal priority misses so many frames that it never leaves INIT (measured: load 5 on 2 CPUs)
 RT = ["--mode", "realtime", "--priority", "60"]
-# seat-controller runs its default configuration, which is the paper's truck's: so does the
-# plant (the credible truck's plant also takes about 1 s longer to start)
+# the paper's truck for both halves: the plant's --vehicle and the controller's configuration
+# (hil_util.paper_controller; seat-controller's default is the credible truck's); the credible
+# truck's plant takes about 1 s longer to start
 PAPER = ["--vehicle", "paper"]
 
 
 def _realtime(tmp_path: Path, name: str, fault_args: list[str]) -> dict[str, Any]:
     r = run_hil(tmp_path, [
-        Start("ctl", "controller", RT), WaitLine("ctl", CTL_READY),
+        Start("ctl", "controller", [*paper_controller(tmp_path), *RT]),
+        WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*PAPER, *RT, "--duration", str(REALTIME_S),
                                  *fault_args]),
         Wait("plant"), Wait("ctl", 30.0)])
@@ -177,10 +181,11 @@ def test_realtime_bus_silence_goes_safe_and_recovers(tmp_path: Path) -> None:
 def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
         tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
-        Start("ctl", "controller", RT), WaitLine("ctl", CTL_READY),
+        Start("ctl", "controller", [*paper_controller(tmp_path), *RT]),
+        WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*PAPER, *RT, "--duration", "6"]),
         WaitLine("plant", PLANT_READY), Sleep(1.0), Kill("ctl"), Sleep(0.5),
-        Start("ctl2", "controller", RT),
+        Start("ctl2", "controller", [*paper_controller(tmp_path), *RT]),
         Wait("plant"), Wait("ctl2", 30.0)])
     p, c2 = r.plant("plant"), r.controller("ctl2")
     assert r.returncodes["plant"] == 0 and r.returncodes["ctl2"] == 0, r.log_tails
@@ -198,7 +203,8 @@ def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
 def test_plant_killed_controller_goes_safe_and_follows_the_restarted_plant(
         tmp_path: Path) -> None:
     r = run_hil(tmp_path, [
-        Start("ctl", "controller", RT), WaitLine("ctl", CTL_READY),
+        Start("ctl", "controller", [*paper_controller(tmp_path), *RT]),
+        WaitLine("ctl", CTL_READY),
         Start("plant", "plant", [*PAPER, *RT, "--duration", "10"]),
         WaitLine("plant", PLANT_READY), Sleep(1.5), Kill("plant"), Sleep(0.5),
         Start("plant2", "plant", [*PAPER, *RT, "--duration", "2.5", "--run-id", "2"]),

@@ -19,7 +19,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from hil_util import Sleep, Start, Wait, WaitLine, hil_skip_reason, run_hil
+from hil_util import Sleep, Start, Wait, WaitLine, hil_skip_reason, paper_controller, run_hil
 
 from firmware_py.core.signals import Measurements
 from firmware_py.fieldlog import cli, comfort
@@ -528,7 +528,8 @@ def test_hil_log_holds_every_frame_and_summarize_matches_the_truth(tmp_path: Pat
     r = run_hil(tmp_path, [
         *watch,
         Start("log", "logger", ["--flush-s", "0.2", "--summary-s", "1", "--format", fmt]),
-        Start("ctl", "controller", ["--mode", "lockstep"]), WaitLine("ctl", "seat-controller: bus"),
+        Start("ctl", "controller", [*paper_controller(tmp_path), "--mode", "lockstep"]),
+        WaitLine("ctl", "seat-controller: bus"),
         Start("plant", "plant", ["--vehicle", "paper", "--mode", "lockstep", "--duration", "2"]),
         Wait("plant"), Wait("ctl", 30.0), Sleep(0.5)])  # the logger is stopped by the driver
     rec = json.loads((tmp_path / "log" / "recorder.json").read_text())
