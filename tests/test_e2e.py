@@ -8,8 +8,11 @@ from hypothesis import strategies as st
 
 from firmware_py.core.errors import ConfigError
 from firmware_py.link.e2e import (
+    CRC8_SAE_J1850_POLY,
+    CRC8_TABLE,
     E2EReceiver,
     E2EStatus,
+    _build_table,
     crc8_sae_j1850,
     e2e_p1_crc,
     next_counter,
@@ -23,9 +26,8 @@ CRC = E2EStatus.WRONG_CRC
 NND = E2EStatus.NO_NEW_DATA
 
 
-def _crc8_bitwise(data: bytes) -> int:
+def _crc8_bitwise(data: bytes, crc: int = 0xFF) -> int:
     """Reference: the textbook bit-at-a-time CRC, independent of the table."""
-    crc = 0xFF
     for byte in data:
         crc ^= byte
         for _ in range(8):
@@ -183,3 +185,122 @@ def test_reset_forgets_everything() -> None:
 def test_receiver_parameters_validated(value: object) -> None:
     with pytest.raises(ConfigError, match="max_delta_counter"):
         E2EReceiver(max_delta_counter=value)  # type: ignore[arg-type]
+
+
+# --- what mutation testing found unpinned (docs/SAFETY.md, "Mutation testing") ---------------
+def test_the_crc_table_generator_is_the_textbook_register_for_any_polynomial() -> None:
+    """The table is built at import, out of mutmut's reach unless a test builds one: entry b is
+    the register after shifting byte b through eight steps, and with poly 0x07 (CRC-8/SMBUS:
+    init 0, no final XOR) it gives that catalogue's check value 0xF4."""
+    for poly in (CRC8_SAE_J1850_POLY, 0x07):
+        table = _build_table(poly)
+        assert len(table) == 256
+        for byte in range(256):
+            crc = byte
+            for _ in range(8):
+                crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+            assert table[byte] == crc
+    assert _build_table(CRC8_SAE_J1850_POLY) == CRC8_TABLE
+    smbus = _build_table(0x07)
+    crc = 0
+    for byte in b"123456789":
+        crc = smbus[crc ^ byte]
+    assert crc == 0xF4
+
+
+@pytest.mark.parametrize("init", [0, 0x5A, 0xFF])
+def test_crc8_accepts_every_initial_register_value(init: int) -> None:
+    assert crc8_sae_j1850(b"\x12", init) == _crc8_bitwise(b"\x12", init)
+
+
+@pytest.mark.parametrize(("call", "message"), [
+    (lambda: crc8_sae_j1850(b"", 256), "crc: must be in 0..255, got 256"),
+    (lambda: crc8_sae_j1850(b"", -1), "crc: must be in 0..255, got -1"),
+    (lambda: e2e_p1_crc(-1, b""), "data_id: must be in 0..0xFFFF, got -1"),
+    (lambda: e2e_p1_crc(0x10000, b""), "data_id: must be in 0..0xFFFF, got 65536"),
+    (lambda: next_counter(15), "counter: must be in 0..14, got 15"),
+    (lambda: E2EReceiver(0), "max_delta_counter: must be an integer in 1..14, got 0"),
+    (lambda: E2EReceiver(15), "max_delta_counter: must be an integer in 1..14, got 15"),
+])
+def test_argument_errors_name_the_field_the_rule_and_the_value(call: object,
+                                                                message: str) -> None:
+    """A configuration error must say which field, what it must be and what it got."""
+    with pytest.raises(ConfigError) as err:
+        call()  # type: ignore[operator]
+    assert str(err.value) == message
+
+
+def test_data_ids_at_both_ends_of_their_range_are_protected() -> None:
+    assert e2e_p1_crc(0, b"\x01") == crc8_sae_j1850(b"\x00\x00\x01")
+    assert e2e_p1_crc(0xFFFF, b"\x01") == crc8_sae_j1850(b"\xff\xff\x01")
+
+
+def test_the_default_window_accepts_one_lost_frame_and_not_two() -> None:
+    """max_delta_counter 2 by default (docs/CAN.md: one lost frame)."""
+    rx = E2EReceiver()
+    rx.check(0, True)
+    assert rx.check(2, True) is LOST
+    assert rx.check(5, True) is SEQ
+
+
+def test_a_window_of_one_accepts_no_lost_frame() -> None:
+    rx = E2EReceiver(max_delta_counter=1)
+    rx.check(0, True)
+    assert rx.check(2, True) is SEQ
+    assert rx.check(1, True) is OK
+
+
+def test_a_new_receiver_has_no_outcome_and_nothing_lost() -> None:
+    """Before any frame: no status, no lost frames; a period with nothing in it is
+    NO_NEW_DATA, and it does not widen the window (no reference yet); the first frame is OK
+    with nothing lost. The same after reset()."""
+    rx = E2EReceiver()
+    for _ in range(2):
+        assert rx.last_status is None and rx.lost_frames == 0
+        assert rx.allowed_delta == 2
+        assert rx.end_period() is NND
+        assert rx.last_status is NND and rx.allowed_delta == 2
+        assert rx.check(9, True) is OK
+        assert rx.lost_frames == 0 and rx.last_status is OK
+        rx.check(11, True)
+        assert rx.lost_frames == 1
+        rx.reset()
+
+
+@pytest.mark.parametrize(("events", "status"), [
+    ([(3, True), (3, False)], CRC),
+    ([(3, True), (3, True)], REP),
+    ([(3, True), (9, True)], SEQ),
+    ([(3, True), (4, True)], OK),
+    ([(3, True), (5, True)], LOST),
+])
+def test_last_status_is_the_outcome_of_the_last_check(events: list[tuple[int, bool]],
+                                                       status: E2EStatus) -> None:
+    rx = E2EReceiver()
+    for counter, crc_ok in events:
+        got = rx.check(counter, crc_ok)
+    assert got is status and rx.last_status is status
+
+
+def test_a_resynchronisation_counts_the_frames_between_the_old_and_the_new_sequence() -> None:
+    """Reference 3, a new sequence 9, 10: the receiver follows it, and 10 - 3 - 1 = 6 frames
+    were lost between them; the next frame continues it as OK."""
+    rx = E2EReceiver()
+    rx.check(3, True)
+    assert rx.check(9, True) is SEQ
+    assert rx.check(10, True) is LOST
+    assert rx.lost_frames == 6
+    assert rx.check(11, True) is OK and rx.lost_frames == 0
+
+
+def test_after_the_counter_wrapped_in_a_silence_the_stream_goes_on_from_the_new_frame() -> None:
+    """The frame accepted after a silence of 15 periods or more becomes the reference (how
+    many frames were lost cannot be known: reported 0), so the next one is OK."""
+    rx = E2EReceiver()
+    rx.check(0, True)
+    rx.end_period()
+    for _ in range(14):
+        rx.end_period()
+    assert rx.check(6, True) is LOST and rx.lost_frames == 0
+    assert rx.check(7, True) is OK
+    assert rx.check(7, True) is REP
