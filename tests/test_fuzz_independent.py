@@ -18,9 +18,11 @@ command it last decoded, every channel's noise above one CAN step), and hypothes
 faults as episodes of cycles: bad CRC, wrong length, counter repeats and jumps, replays of
 recorded frames, lost frames, a paused plant (silence), frames beyond the DBC range,
 extended, remote, FD and error frames instead of the sensor frames, and such junk beside the
-genuine frames. An oracle written from docs/SAFETY.md ("What the receiver accepts" and the
-state table) predicts, frame by frame, which readings the controller may apply and why the
-others are refused, and from that the mode of every cycle and its fault code.
+genuine frames, a restarted plant (its step and counters from the start), the pair in
+reverse order or each frame twice. An oracle written from docs/SAFETY.md ("What the receiver
+accepts" and the state table) predicts, frame by frame, which readings the controller may
+apply and why the others are refused, and from that the mode of every cycle and its fault
+code.
 
 The invariants, checked on every cycle:
 
@@ -396,7 +398,8 @@ def junk(kind: str, frame_id: int, data: bytes) -> can.Message:
 
 # --- hypothesis: a stream of fault episodes ---------------------------------------------------
 EPISODES = ("clean", "lost", "silence", "bad_crc", "wrong_length", "counter_repeat",
-            "counter_jump", "replay", "out_of_range", "foreign", "junk_beside")
+            "counter_jump", "replay", "out_of_range", "foreign", "junk_beside", "restart",
+            "swapped", "duplicated")
 RANDOM = st.randoms(use_true_random=False)  # the details of an episode (which bit, byte)
 episode = st.tuples(st.sampled_from(EPISODES), st.integers(1, 14), RANDOM)
 long_clean = st.tuples(st.just("clean"), st.integers(150, 260), RANDOM)  # room to recover
@@ -409,9 +412,18 @@ def run_episode(rig: Rig, kind: str, n: int, rnd: Any) -> None:
     frozen = (plant.counter - 1) % COUNTERS
     if kind == "counter_jump":  # the plant's counter jumps once, then goes on from there
         plant.counter = (plant.counter + rnd.randint(1, 13)) % COUNTERS
+    if kind == "restart":  # the plant process restarted: its step and counters from the start,
+        plant.step, plant.counter = rnd.randrange(3), 0  # followed long enough to be recognised
+        n += P.stale_limit_cycles + RESYNC_READINGS
     for i in range(n):
-        if kind in ("clean", "counter_jump"):
+        if kind in ("clean", "counter_jump", "restart"):
             rig.cycle(pair_frames(rig.genuine()))
+        elif kind == "swapped":  # B before A: pairing by step, not by order
+            rig.cycle(pair_frames(rig.genuine())[::-1])
+        elif kind == "duplicated":  # each frame twice: the copy is REPEATED, the reading stands
+            frames = pair_frames(rig.genuine())
+            rig.cycle(frames + frames if rnd.random() < 0.5 else
+                      [frames[0], frames[0], frames[1], frames[1]])
         elif kind == "lost":
             rig.genuine()
             rig.cycle([])
