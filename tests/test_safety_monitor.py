@@ -588,3 +588,58 @@ def test_a_nonzero_safe_command_is_where_init_and_safe_go() -> None:
     assert mon.last_command_m == 0.001
     d = mon.decide(True, FaultCode.NONE)
     assert mon.limit(0.005, d, DT) == 0.001  # INIT: the law's wish is not sent
+
+
+# --- what mutation testing found unpinned after the thresholds were precomputed --------------
+FIELD = {"accel": "sprung_accel_mps2", "spool_m": "spool_position_m",
+         "pressure_pa": "pressure_drop_pa", "stroke_m": "stroke_m"}
+
+
+def _frozen_reading(mon: SafetyMonitor, k: int, channel: str, value: float) -> FaultCode:
+    """One cycle whose reading has noise on every channel but `channel`, held at `value`."""
+    m = live(k)._replace(**{FIELD[channel]: value})
+    fault = mon.plausibility(m, mon.last_command_m)
+    mon.limit(0.0, mon.decide(True, fault), DT)
+    return fault
+
+
+@pytest.mark.parametrize("channel", sorted(FIELD))
+def test_each_channel_frozen_in_control_trips_exactly_after_its_count(channel: str) -> None:
+    """Reading 1 has no predecessor; readings 2..50 repeat it; reading 51 differs, which
+    starts the count again; readings 52.. repeat it, and the 100th repeat (reading 151) is
+    IMPLAUSIBLE. The spool channel too: its value sits within the tracking tolerance."""
+    mon = active_monitor()
+    first_implausible = None
+    for k in range(1, 200):
+        fault = _frozen_reading(mon, k, channel, 1e-3 if k <= 50 else 2e-3)
+        if fault is FaultCode.IMPLAUSIBLE:
+            first_implausible = k
+            break
+        assert fault is FaultCode.NONE
+    assert first_implausible == 51 + P.frozen_sensor_cycles
+
+
+@pytest.mark.parametrize("channel", sorted(FIELD))
+def test_a_frozen_count_starts_again_after_control_was_left(channel: str) -> None:
+    """60 repeats in ACTIVE, SAFE on stale data, a recovery with the channel still at the same
+    value (not judged outside control), then 60 more repeats in control: 60 < 100, plausible."""
+    mon = active_monitor()
+    readings = iter(range(1, 10_000))
+    for _ in range(60):
+        assert _frozen_reading(mon, next(readings), channel, 1e-3) is FaultCode.NONE
+    for _ in range(P.stale_limit_cycles + 1):
+        mon.limit(0.0, mon.decide(False, FaultCode.SENSOR_STALE), DT)
+    assert mon.mode is Mode.SAFE
+    for _ in range(P.recover_good_cycles):
+        assert _frozen_reading(mon, next(readings), channel, 1e-3) is FaultCode.NONE
+    assert mon.mode is Mode.ACTIVE
+    for _ in range(60):
+        assert _frozen_reading(mon, next(readings), channel, 1e-3) is FaultCode.NONE
+    assert mon.mode is Mode.ACTIVE
+
+
+@pytest.mark.parametrize("bad", [None, "0.1", object()])
+def test_a_channel_that_is_not_a_number_is_out_of_range_not_an_exception(bad: object) -> None:
+    for channel in FIELD.values():
+        m = meas()._replace(**{channel: bad})
+        assert monitor().plausibility(m, 0.0) is FaultCode.OUT_OF_RANGE
