@@ -641,5 +641,5 @@ def test_a_frozen_count_starts_again_after_control_was_left(channel: str) -> Non
 @pytest.mark.parametrize("bad", [None, "0.1", object()])
 def test_a_channel_that_is_not_a_number_is_out_of_range_not_an_exception(bad: object) -> None:
     for channel in FIELD.values():
-        m = meas()._replace(**{channel: bad})
+        m = meas()._replace(**{channel: bad})  # type: ignore[arg-type]
         assert monitor().plausibility(m, 0.0) is FaultCode.OUT_OF_RANGE
