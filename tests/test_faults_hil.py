@@ -155,6 +155,25 @@ RT = ["--mode", "realtime", "--priority", "60"]
 PAPER = ["--vehicle", "paper"]
 
 
+# The realtime fault tests judge timing behaviour (SAFE after 6 stale cycles, recovery after 200
+# good ones), which presumes a plant that keeps its 1 kHz: a plant that overruns its period
+# spaces the sensor frames 2 ms apart, every such gap is a stale cycle for the controller, and
+# a controller that never gets 50 fresh readings in a row rightly never leaves INIT. On this
+# shared VM that happens when the host steals the CPUs (seen: lean_cycle p50 37 us instead of
+# 22, cyclictest average 67 us instead of ~20, the plant overrunning 2996 of 3000 periods).
+# Then the run cannot judge the firmware and the test says so and skips; the same faults are
+# judged deterministically by the lockstep tests above.
+MAX_PLANT_OVERRUN_SHARE = 0.05
+
+
+def _require_real_time(plant: dict[str, Any], who: str = "plant") -> None:
+    steps, overruns = plant.get("steps") or 0, plant.get("overruns") or 0
+    if steps and overruns > MAX_PLANT_OVERRUN_SHARE * steps:
+        pytest.skip(f"this machine could not run the {who} at 1 kHz ({overruns} overruns in "
+                    f"{steps} steps): realtime behaviour cannot be judged on this run (the "
+                    "lockstep fault tests cover the same faults)")
+
+
 def _realtime(tmp_path: Path, name: str, fault_args: list[str]) -> dict[str, Any]:
     r = run_hil(tmp_path, [
         Start("ctl", "controller", [*paper_controller(tmp_path), *RT]),
@@ -162,7 +181,10 @@ def _realtime(tmp_path: Path, name: str, fault_args: list[str]) -> dict[str, Any
         Start("plant", "plant", [*PAPER, *RT, "--duration", str(REALTIME_S),
                                  *fault_args]),
         Wait("plant"), Wait("ctl", 30.0)])
-    return _row(name, r, "ctl", "plant")
+    row = _row(name, r, "ctl", "plant")
+    if r.returncodes["plant"] == 0:
+        _require_real_time(r.plant("plant"))
+    return row
 
 
 def test_realtime_loss_burst_goes_safe_and_recovers(tmp_path: Path) -> None:
@@ -189,6 +211,7 @@ def test_controller_killed_plant_holds_safe_and_restarted_controller_takes_over(
         Wait("plant"), Wait("ctl2", 30.0)])
     p, c2 = r.plant("plant"), r.controller("ctl2")
     assert r.returncodes["plant"] == 0 and r.returncodes["ctl2"] == 0, r.log_tails
+    _require_real_time(p)
     # the plant saw the commands time out (20 ms) and held the valve safe for the gap, which
     # is the kill-to-restart time plus the new process's start (about 1-2 s here)
     assert p["command_timeouts"] >= 300, p
@@ -211,6 +234,7 @@ def test_plant_killed_controller_goes_safe_and_follows_the_restarted_plant(
         Wait("plant2"), Wait("ctl", 30.0)])
     c = r.controller("ctl")
     assert r.returncodes["ctl"] == 0 and r.returncodes["plant2"] == 0, r.log_tails
+    _require_real_time(r.plant("plant2"), "restarted plant")
     assert c["safe_entries"] >= 1 and c["final_mode"] == "ACTIVE", c
     assert r.plant("plant2")["steps"] >= 2499
     ROWS["plant killed, restarted"] = {
