@@ -35,9 +35,10 @@ def test_soak(tmp_path: Path) -> None:
         Start("plant", "plant", [*RT, "--duration", str(SOAK_S), "--road", "iso"]),
         Monitor(SOAK_S + 2.0, every_s=10.0),
         # the real-time plant skips the periods it overran (it does not catch up), so on a
-        # loaded machine its wall time runs past SOAK_S: allow a quarter more before giving up
-        Wait("plant", 120.0 + 0.25 * SOAK_S), Wait("ctl", 30.0), Sleep(1.0)],
-        timeout_s=1.3 * SOAK_S + 300)
+        # loaded machine its wall time runs past SOAK_S: every step still runs, so allow it
+        # up to 1.5x (seen here: a host stealing the CPUs made the plant overrun most periods)
+        Wait("plant", 120.0 + 0.5 * SOAK_S), Wait("ctl", 30.0), Sleep(1.0)],
+        timeout_s=1.6 * SOAK_S + 300)
     c, p = r.controller("ctl"), r.plant("plant")
     rec = json.loads((tmp_path / "log" / "recorder.json").read_text())
     logged = sum(1 for f in rec["files"] for _ in can.LogReader(f))
@@ -49,6 +50,7 @@ def test_soak(tmp_path: Path) -> None:
         "controller_readings": c["readings"], "stale_cycles": c["stale_cycles"],
         "overruns": c["overruns"], "safe_entries": c["safe_entries"],
         "final_mode": c["final_mode"], "commands_lost_at_plant": p["frames_lost"],
+        "plant_overruns": p.get("overruns"),
         "command_timeouts": p["command_timeouts"], "plant_safe_steps": p["safe_steps"],
         "frames_sent": sent, "frames_logged": logged, "logger_dropped": rec["dropped"],
         "log_files": len(rec["files"]), "compute_us": c["compute_us"],
