@@ -63,7 +63,13 @@ class HilSuite:
         assert report["steps"] == 2000
         assert report["mode"] == "realtime"
         assert 0 <= report["frames_lost"] <= 2000
-        assert set(report["command_latency_us"]) >= {"p50", "p99"}
+        # the percentiles are of the answers inside the plant's window: on a machine too slow
+        # for the path at 1 kHz (seen: python-can's on a host stealing the CPUs) there may be
+        # none, and then there is nothing to take percentiles of
+        if report["frames_lost"] < report["steps"]:
+            assert set(report["command_latency_us"]) >= {"p50", "p99"}
+        else:
+            assert report["command_latency_us"] == {}
         assert report["metrics"]["floor_aw_mps2"] > 0.1
         assert (tmp_path / "hil" / "hil_spectra.png").stat().st_size > 10_000
 
