@@ -4,7 +4,8 @@ cantools is the source of truth for the layout (firmware_py/link/compiled.py): t
 decoder must give cantools' physical values (type included) for every in-range payload and
 refuse every out-of-range one, and the compiled encoder must give cantools' bytes
 bit-for-bit. The CRC here is cantools' frame with the E2E profile 1 CRC computed by a
-bitwise CRC-8 SAE J1850 written in this file, not the project's table.
+bitwise CRC-8 SAE J1850 written in the tests (tests/test_fuzz_independent.py), not the
+project's table.
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+# the independent fuzzer's own bitwise CRC-8 and E2E protection (no project code in them)
+from test_fuzz_independent import protect as with_crc
+
 from firmware_py.core.errors import FrameEncodeError
 from firmware_py.link.codec import load_database
 from firmware_py.link.compiled import compile_database, compile_message
@@ -23,22 +27,6 @@ DB = load_database()
 # compiled without the start-up cross-check, so these tests judge the generated code alone
 PLANS = {m.name: compile_message(m) for m in DB.messages}
 MESSAGES = [m for m in DB.messages if m.name in PLANS]
-
-
-def crc8_j1850(data: bytes) -> int:
-    """CRC-8 SAE J1850 (poly 0x1D, init 0xFF, xorout 0xFF), bit by bit."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
-
-
-def with_crc(frame_id: int, data: bytes) -> bytes:
-    """E2E profile 1: CRC over the data id (low, high byte) then bytes 1..n-1."""
-    crc = crc8_j1850(bytes((frame_id & 0xFF, (frame_id >> 8) & 0xFF)) + data[1:])
-    return bytes((crc,)) + data[1:]
 
 
 def app_signals(message):
