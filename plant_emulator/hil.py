@@ -11,7 +11,8 @@ It starts seat-controller, then seat-plant (plant_emulator.harness: no process o
 seat-hil, even when it is killed), waits for the plant to finish its scenario, stops the
 controller (it also stops by itself on the plant's SEAT_HIL_SYNC Running = 0), and writes
 DIR/report.json (bus, mode, steps, frames_lost, overruns, command_latency_us, comfort and
-tracking metrics, controller compute time) and DIR/hil_traces.png, DIR/hil_spectra.png.
+tracking metrics, controller compute time) and DIR/hil_traces.png, DIR/hil_spectra.png
+(not with --no-plots).
 Interrupted (Ctrl-C, SIGTERM), it stops both processes and still writes report.json, marked
 `"interrupted": true`, with what the plant had logged, and exits 130.
 Exit status (firmware_py.core.errors): 0 success, 1 a process failed (its log's tail is
@@ -210,7 +211,8 @@ def _run(args: argparse.Namespace) -> int:
     if result.interrupted:
         raise KeyboardInterrupt  # report.json says "interrupted": the one line and 130 follow
     _check(result)
-    _plots(report, out, bus)
+    if args.plots:
+        _plots(report, out, bus)
     lat = report["command_latency_us"]
     m = report["metrics"]
     print(f"seat-hil: {report['bus']}, {report['mode']}, {args.link} link, "
@@ -221,7 +223,8 @@ def _run(args: argparse.Namespace) -> int:
               f"(sensor frame sent -> command received, plant clock)")
     print(f"  seat a_w {m['seat_aw_mps2']:.3f} m/s^2, floor a_w {m['floor_aw_mps2']:.3f}, "
           f"SEAT {m['seat_percent']:.1f} %, end-stop hits {m['endstop_hits']}")
-    print(f"  wrote {out}/report.json, hil_traces.png, hil_spectra.png")
+    print(f"  wrote {out}/report.json" + (", hil_traces.png, hil_spectra.png" if args.plots
+                                          else " (no plots: --no-plots)"))
     return 0
 
 
@@ -247,6 +250,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--priority", type=int,
                    help="SCHED_FIFO priority of the controller (plant one above); default 80 "
                    "in realtime mode as root, 0 to leave the scheduler alone")
+    p.add_argument("--no-plots", dest="plots", action="store_false",
+                   help="write report.json only, not hil_traces.png and hil_spectra.png "
+                   "(matplotlib's import and two figures cost seconds; minutes under "
+                   "scripts/vcan-vm's emulation)")
     return p
 
 
