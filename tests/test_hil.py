@@ -34,6 +34,8 @@ CANTOOLS_DECODE = [sys.executable, "-m", "cantools", "decode", str(ROOT / "dbc" 
 class HilSuite:
     BUS = "auto"
     LINK = "lean"
+    LOCKSTEP_ARGS = ("--mode", "lockstep", "--duration", "2", "--road-class", "D",
+                     "--speed", "90", "--no-plots")
 
     def _hil(self, tmp_path: Path, *extra: str) -> dict:
         out = tmp_path / "hil"
@@ -46,10 +48,13 @@ class HilSuite:
     def test_lockstep_equals_in_process_run(self, tmp_path: Path) -> None:
         """Lockstep HIL over CAN equals seat-sim run's in-process loop to 1e-9 relative: the
         sensors are quantised to the CAN signals and the command to its frame in both."""
-        report = self._hil(tmp_path, "--mode", "lockstep", "--duration", "2",
-                           "--road-class", "D", "--speed", "90")
+        self._check_lockstep(self._hil(tmp_path, *self.LOCKSTEP_ARGS), tmp_path / "hil")
+
+    @staticmethod
+    def _check_lockstep(report: dict, out: Path) -> None:
         assert report["steps"] == 2000
         assert report["frames_lost"] == 0
+        assert not list(out.glob("*.png"))  # --no-plots
         expected = run_closed_loop(Scenario(road_class="D", speed_kmh=90.0, duration_s=2.0),
                                    ControllerKind.SMC_QFT).metrics
         for key, value in expected.items():
@@ -91,24 +96,47 @@ class TestHilSocketCanPythonCan(HilSuite):
     LINK = "python-can"
 
 
+DumpedRun = tuple[dict, Path, "Path | None"]  # report, the run's directory, the candump log
+
+
 @pytest.mark.socketcan
 class TestHilSocketCan(HilSuite):
+    """Under scripts/vcan-vm's emulation one HIL run costs minutes, so the lockstep run is also
+    the one candump records: both tests read the same run."""
+
     BUS = "socketcan:vcan0"
 
-    def test_candump_and_cantools_decode_a_live_run(self, tmp_path: Path) -> None:
+    @pytest.fixture(scope="class")
+    def dumped_run(self, tmp_path_factory: pytest.TempPathFactory) -> DumpedRun:
+        """The lockstep run, with can-utils' candump logging vcan0 throughout (when installed:
+        scripts/run-tests installs it as root, scripts/ci-system-deps.sh tools)."""
+        tmp = tmp_path_factory.mktemp("hil_vcan0")
+        if shutil.which("candump") is None:
+            return self._hil(tmp, *self.LOCKSTEP_ARGS), tmp / "hil", None
+        log = tmp / "candump.log"
+        with open(log, "w") as sink:
+            dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=sink)
+            try:
+                report = self._hil(tmp, *self.LOCKSTEP_ARGS)
+            finally:
+                dump.terminate()
+                dump.wait(timeout=5)
+        return report, tmp / "hil", log
+
+    def test_lockstep_equals_in_process_run(self, dumped_run: DumpedRun) -> None:
+        """As HilSuite's, on the run candump recorded."""
+        report, out, _ = dumped_run
+        self._check_lockstep(report, out)
+
+    def test_candump_and_cantools_decode_a_live_run(self, dumped_run: DumpedRun) -> None:
         """can-utils' candump logs the live HIL traffic on vcan0 and cantools decodes it."""
-        if shutil.which("candump") is None:  # a system tool: scripts/run-tests installs it as root
+        _, _, log = dumped_run
+        if log is None:
             pytest.skip("can-utils' candump is not installed (scripts/ci-system-deps.sh tools)")
-        log = tmp_path / "candump.log"
-        dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=open(log, "w"))  # noqa: SIM115
-        try:
-            self._hil(tmp_path, "--mode", "lockstep", "--duration", "0.3")
-        finally:
-            dump.terminate()
-            dump.wait(timeout=5)
         decoded = subprocess.run(CANTOOLS_DECODE,
                                  input=log.read_text(), capture_output=True, text=True, check=True)
-        assert "SEAT_SENSORS_A(" in decoded.stdout and "SprungAccel:" in decoded.stdout
+        assert decoded.stdout.count("SEAT_SENSORS_A(") >= 2000
+        assert "SprungAccel:" in decoded.stdout
         assert "SEAT_SPOOL_CMD(" in decoded.stdout and "SpoolCommand:" in decoded.stdout
 
 
