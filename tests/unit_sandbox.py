@@ -23,6 +23,7 @@ account.
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -129,8 +130,13 @@ _MMAP = re.compile(r"^\d+\s+mmap2?\([^,]*, [^,]*, ([A-Z_|]+|0)")
 _MPROTECT = re.compile(r"^\d+\s+(?:pkey_)?mprotect\([^,]*, [^,]*, ([A-Z_|]+|0)")
 
 
+# Inside scripts/vcan-vm every instruction is emulated (CPython ~18x slower) and strace stops
+# the process at each system call: Python's start-up alone took more than 120 s there.
+TIMEOUT_S = 1200.0 if os.environ.get("SEAT_VCAN_VM") == "1" else 120.0
+
+
 def run_confined(unit: Path, argv: list[str], *, env: dict[str, str], trace_path: Path,
-                 timeout_s: float = 120.0) -> SandboxRun:
+                 timeout_s: float = TIMEOUT_S) -> SandboxRun:
     """Run `argv` under `unit`'s system-call filter, capability bounds and (if the unit sets
     it) MemoryDenyWriteExecute; see the module docstring."""
     service = unit_service(unit)
