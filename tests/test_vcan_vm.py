@@ -106,14 +106,21 @@ def test_bad_arguments_fail_with_125_and_a_message(args: tuple[str, ...], messag
 
 @pytest.mark.skipif(not IS_ROOT or shutil.which("setpriv") is None, reason="needs root and setpriv")
 def test_refuses_to_run_without_root() -> None:
-    proc = subprocess.run(
-        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", str(SCRIPT), "--", "true"],
-        stdin=subprocess.DEVNULL,
-        capture_output=True,
-        text=True,
-        timeout=30,
-        cwd="/",
-    )
+    # A copy in a directory anyone may enter: a clone under root's home (mode 700) is out of
+    # the unprivileged user's reach, and the shell then exits 126 before the script's check.
+    with tempfile.TemporaryDirectory() as tmp:
+        os.chmod(tmp, 0o755)
+        script = Path(tmp) / SCRIPT.name
+        shutil.copy2(SCRIPT, script)
+        proc = subprocess.run(
+            ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", str(script), "--",
+             "true"],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            timeout=30,
+            cwd="/",
+        )
     assert proc.returncode == 125, explain(proc)
     assert "must run as root" in proc.stderr
 
