@@ -17,6 +17,7 @@ import contextlib
 import importlib
 import logging
 import signal
+import subprocess
 import sys
 import tomllib
 from collections.abc import Callable, Iterator
@@ -304,3 +305,22 @@ def test_quiet_silences_info(run) -> None:
 
 if sys.platform != "linux":  # pragma: no cover
     pytestmark = pytest.mark.skip(reason="the commands are Linux programs")
+
+
+PLANT_COMMANDS = [c for c, m in COMMANDS.items() if m.startswith("plant_emulator.")]
+
+
+@pytest.mark.parametrize("command", PLANT_COMMANDS)
+def test_a_plant_command_without_numba_names_the_extra(command: str) -> None:
+    """After a plain `pip install .` (no bench extra) the plant's commands say which extra
+    they need, in one line, instead of a ModuleNotFoundError traceback: numba is hidden from
+    a fresh interpreter (sys.modules["numba"] = None makes it unimportable)."""
+    code = (f"import sys; sys.modules['numba'] = None; sys.argv = [{command!r}, '--help']; "
+            f"from {COMMANDS[command]} import main; sys.exit(main())")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=ROW_TIMEOUT_S, cwd=ROOT)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        f"{command}: error: the plant model needs numba, which comes with the bench extra: "
+        "pip install 'active-truck-seat[bench]'"], proc.stderr
+    assert proc.stdout == ""
