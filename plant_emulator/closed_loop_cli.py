@@ -77,9 +77,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_run_arguments(sweep)
     sweep.add_argument("--tuned", type=Path, default=None, metavar="DIR",
                        help="each controller runs its tuned configuration from DIR, the output "
-                       "of `seat-sim tune --controllers ...` (DIR/<controller>/report.json: the "
-                       "chosen trial's configuration and, for the passive seat, its damper); "
-                       "not with --config or --plant")
+                       "of `seat-sim tune --controllers ...` (DIR/<controller>/best.toml, and "
+                       "from DIR/<controller>/report.json the chosen trial's plant values: the "
+                       "passive seat's damper); not with --config or --plant")
     add_engine_arguments(sweep)
     sweep.set_defaults(func=_cmd_sweep)
 
