@@ -16,9 +16,12 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from firmware_py.core.errors import CanLinkError, ConfigError, FrameEncodeError
 from firmware_py.core.signals import STEP_MODULUS, FaultCode, Measurements, Mode
@@ -269,6 +272,71 @@ def test_tx_error_is_counted_not_raised() -> None:
     link.close()
 
 
+
+class _FullTxQueueSocket:
+    """The kernel side of a full transmit queue: every send fails with `err` (ENOBUFS is what
+    a CAN interface whose txqueuelen is used up returns). vcan has no queue, so a real one
+    cannot be filled here (tests/test_socketcan_faults.py); only the socket is replaced, the
+    transports' own send code runs."""
+
+    def __init__(self, err: int) -> None:
+        self.err = err
+
+    def send(self, data: bytes) -> int:
+        raise OSError(self.err, os.strerror(self.err))
+
+    def sendto(self, data: bytes, dest: object) -> int:
+        raise OSError(self.err, os.strerror(self.err))
+
+    def close(self) -> None:
+        pass
+
+
+def _lean_transport(kind: str, err: int):  # type: ignore[no-untyped-def]
+    from firmware_py.link.transport import SocketCanTransport, UdpMulticastTransport
+
+    cls = SocketCanTransport if kind == "socketcan" else UdpMulticastTransport
+    transport: Any = object.__new__(cls)  # no AF_CAN here: only the socket is stood in for
+    transport._sock = _FullTxQueueSocket(err)
+    transport._dest = ("239.74.163.2", 43113)
+    transport.description = f"{kind}:test"
+    transport.last_tx_error = None
+    return transport
+
+
+def _python_can_transport(err: int) -> PythonCanTransport:
+    bus = open_bus(f"virtual:{uuid.uuid4().hex}")
+
+    def send(msg: can.Message, timeout: float | None = None) -> None:
+        # as python-can's socketcan backend raises it: CanOperationError from the OSError
+        try:
+            raise OSError(err, os.strerror(err))
+        except OSError as error:
+            raise can.CanOperationError(f"Failed to transmit: {error.strerror}",
+                                        error.errno) from error
+
+    bus.send = send  # type: ignore[method-assign]
+    return PythonCanTransport(bus, frozenset())
+
+
+@pytest.mark.parametrize("path", ["socketcan", "udp_multicast", "python-can"])
+@pytest.mark.parametrize(("err", "counter"), [(errno.ENOBUFS, "tx_queue_full"),
+                                              (errno.EIO, "tx_error")])
+def test_a_full_transmit_queue_is_counted_not_raised(path: str, err: int, counter: str) -> None:
+    """ENOBUFS on send (issue 14 item 1) is a defined event on every path: the frame is
+    dropped, `tx_queue_full` counts it, the send returns False and nothing raises; any other
+    refusal counts as `tx_error`. The loop carries on (the next cycle sends again)."""
+    transport = (_python_can_transport(err) if path == "python-can"
+                 else _lean_transport(path, err))
+    link = EcuLink(transport)
+    for _ in range(3):
+        assert link.send_command(0.0, Mode.SAFE, echo_step=0) is False
+    other = {"tx_queue_full": "tx_error", "tx_error": "tx_queue_full"}[counter]
+    assert link.counters[counter] == 3 and link.counters[other] == 0
+    assert link.counters["tx_ok"] == 0
+    assert link.last_tx_error and os.strerror(err) in link.last_tx_error
+    link.close()
+
 def test_wait_times_out_and_drain_does_not_block(virtual_pair) -> None:  # type: ignore[no-untyped-def]
     ecu, _, _ = virtual_pair
     t0 = time.monotonic()
@@ -458,3 +526,25 @@ def _peer_main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(_peer_main(sys.argv[1:]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(can_id=st.integers(0, 0x7FF), data=st.binary(min_size=0, max_size=8),
+       timestamp=st.floats(0.0, 4e9, allow_nan=False))
+def test_the_lean_udp_format_is_python_cans_byte_for_byte(can_id: int, data: bytes,
+                                                          timestamp: float) -> None:
+    """The lean udp_multicast transport writes exactly what python-can's udp_multicast
+    `pack_message` writes for the same classic frame, and reads back what python-can writes,
+    so python-can tools on the group (can.logger, cantools monitor) and the lean path see the
+    same frames."""
+    from can.interfaces.udp_multicast.utils import pack_message, unpack_message
+
+    from firmware_py.link.transport import pack_udp_frame, unpack_udp_frame
+
+    msg = can.Message(timestamp=timestamp, arbitration_id=can_id, is_extended_id=False,
+                      data=data, channel=None)
+    ours = pack_udp_frame(can_id, data, timestamp)
+    assert ours == pack_message(msg)
+    assert unpack_udp_frame(pack_message(msg)) == (can_id, 0, data)
+    back = unpack_message(ours)
+    assert (back.arbitration_id, bytes(back.data), back.timestamp) == (can_id, data, timestamp)

@@ -222,8 +222,8 @@ _DOUBLE = struct.Struct(">d")
 
 # python-can's pack_message: {"timestamp", "arbitration_id", "is_extended_id",
 # "is_remote_frame", "is_error_frame", "channel", "dlc", "data", "is_fd", "bitrate_switch",
-# "error_state_indicator"}, msgpack with use_bin_type=True (tests/test_transport.py checks
-# the template against it byte for byte).
+# "error_state_indicator"}, msgpack with use_bin_type=True (tests/test_link.py checks the
+# template against it byte for byte).
 _UDP_FRAME = re.compile(
     rb"\x8b\xa9timestamp\xcb(?P<ts>.{8})"
     rb"\xaearbitration_id(?P<id>[\x00-\x7f]|\xcc.|\xcd..|\xce....)"
