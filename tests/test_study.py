@@ -77,7 +77,9 @@ def reference() -> dict[str, dict]:
     ({"road": "flat"}, "road"),
     ({"command_delay_s": {"uniform": [0.0, 0.002]}}, "command_delay_s"),
     ({"command_delay_s": 0.001}, "command_delay_s"),
-    ({"vehicle": "truck"}, "vehicle"),
+    ({"vehicle": "bus"}, "vehicle: must be one of"),
+    # a field of the paper's truck named on the credible one
+    ({"vehicle": "truck"}, "truck.sprung_mass_kg: unknown field for the truck vehicle"),
     ({"runs": 0}, "runs"),
     ({"plant_error": {"truck.seat_mass_kg": 0.1}}, "[plant_error] truck.seat_mass_kg"),
     ({"plant_error": {"truck.sprung_mass_kg": 0.9}}, "[plant_error] truck.sprung_mass_kg"),
