@@ -31,6 +31,16 @@ needs_netns = pytest.mark.skipif(_NO_NETNS is not None, reason=str(_NO_NETNS))
 CANTOOLS_DECODE = [sys.executable, "-m", "cantools", "decode", str(ROOT / "dbc" / "seat.dbc")]
 
 
+def _hil_run(tmp_path: Path, bus: str, link: str, *extra: str) -> dict:
+    """One seat-hil run into tmp_path/hil on `bus` and `link`; its report."""
+    out = tmp_path / "hil"
+    rc = hil_main(["--out", str(out), "--bus", bus, "--link", link, *extra])
+    assert rc == 0, (out / "plant.log").read_text() if (out / "plant.log").exists() else rc
+    report = json.loads((out / "report.json").read_text())
+    assert report["link"] == link
+    return report
+
+
 class HilSuite:
     BUS = "auto"
     LINK = "lean"
@@ -38,12 +48,7 @@ class HilSuite:
                      "--speed", "90", "--no-plots")
 
     def _hil(self, tmp_path: Path, *extra: str) -> dict:
-        out = tmp_path / "hil"
-        rc = hil_main(["--out", str(out), "--bus", self.BUS, "--link", self.LINK, *extra])
-        assert rc == 0, (out / "plant.log").read_text() if (out / "plant.log").exists() else rc
-        report = json.loads((out / "report.json").read_text())
-        assert report["link"] == self.LINK
-        return report
+        return _hil_run(tmp_path, self.BUS, self.LINK, *extra)
 
     def test_lockstep_equals_in_process_run(self, tmp_path: Path) -> None:
         """Lockstep HIL over CAN equals seat-sim run's in-process loop to 1e-9 relative: the
@@ -99,6 +104,25 @@ class TestHilSocketCanPythonCan(HilSuite):
 DumpedRun = tuple[dict, Path, "Path | None"]  # report, the run's directory, the candump log
 
 
+@pytest.fixture(scope="module")
+def vcan0_lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> DumpedRun:
+    """TestHilSocketCan's lockstep run, with can-utils' candump logging vcan0 throughout (when
+    installed: scripts/run-tests installs it as root, scripts/ci-system-deps.sh tools)."""
+    suite = TestHilSocketCan
+    tmp = tmp_path_factory.mktemp("hil_vcan0")
+    if shutil.which("candump") is None:
+        return _hil_run(tmp, suite.BUS, suite.LINK, *suite.LOCKSTEP_ARGS), tmp / "hil", None
+    log = tmp / "candump.log"
+    with open(log, "w") as sink:
+        dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=sink)
+        try:
+            report = _hil_run(tmp, suite.BUS, suite.LINK, *suite.LOCKSTEP_ARGS)
+        finally:
+            dump.terminate()
+            dump.wait(timeout=5)
+    return report, tmp / "hil", log
+
+
 @pytest.mark.socketcan
 class TestHilSocketCan(HilSuite):
     """Under scripts/vcan-vm's emulation one HIL run costs minutes, so the lockstep run is also
@@ -106,31 +130,15 @@ class TestHilSocketCan(HilSuite):
 
     BUS = "socketcan:vcan0"
 
-    @pytest.fixture(scope="class")
-    def dumped_run(self, tmp_path_factory: pytest.TempPathFactory) -> DumpedRun:
-        """The lockstep run, with can-utils' candump logging vcan0 throughout (when installed:
-        scripts/run-tests installs it as root, scripts/ci-system-deps.sh tools)."""
-        tmp = tmp_path_factory.mktemp("hil_vcan0")
-        if shutil.which("candump") is None:
-            return self._hil(tmp, *self.LOCKSTEP_ARGS), tmp / "hil", None
-        log = tmp / "candump.log"
-        with open(log, "w") as sink:
-            dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=sink)
-            try:
-                report = self._hil(tmp, *self.LOCKSTEP_ARGS)
-            finally:
-                dump.terminate()
-                dump.wait(timeout=5)
-        return report, tmp / "hil", log
-
-    def test_lockstep_equals_in_process_run(self, dumped_run: DumpedRun) -> None:
+    def test_lockstep_equals_in_process_run(self, vcan0_lockstep_run: DumpedRun) -> None:
         """As HilSuite's, on the run candump recorded."""
-        report, out, _ = dumped_run
+        report, out, _ = vcan0_lockstep_run
         self._check_lockstep(report, out)
 
-    def test_candump_and_cantools_decode_a_live_run(self, dumped_run: DumpedRun) -> None:
+    def test_candump_and_cantools_decode_a_live_run(self, vcan0_lockstep_run: DumpedRun
+                                                     ) -> None:
         """can-utils' candump logs the live HIL traffic on vcan0 and cantools decodes it."""
-        _, _, log = dumped_run
+        _, _, log = vcan0_lockstep_run
         if log is None:
             pytest.skip("can-utils' candump is not installed (scripts/ci-system-deps.sh tools)")
         decoded = subprocess.run(CANTOOLS_DECODE,
