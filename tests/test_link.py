@@ -272,7 +272,6 @@ def test_tx_error_is_counted_not_raised() -> None:
     link.close()
 
 
-
 class _FullTxQueueSocket:
     """The kernel side of a full transmit queue: every send fails with `err` (ENOBUFS is what
     a CAN interface whose txqueuelen is used up returns). vcan has no queue, so a real one
@@ -336,6 +335,29 @@ def test_a_full_transmit_queue_is_counted_not_raised(path: str, err: int, counte
     assert link.counters["tx_ok"] == 0
     assert link.last_tx_error and os.strerror(err) in link.last_tx_error
     link.close()
+
+
+@settings(max_examples=300, deadline=None)
+@given(can_id=st.integers(0, 0x7FF), data=st.binary(min_size=0, max_size=8),
+       timestamp=st.floats(0.0, 4e9, allow_nan=False))
+def test_the_lean_udp_format_is_python_cans_byte_for_byte(can_id: int, data: bytes,
+                                                          timestamp: float) -> None:
+    """The lean udp_multicast transport writes exactly what python-can's udp_multicast
+    `pack_message` writes for the same classic frame, and reads back what python-can writes,
+    so python-can tools on the group (can.logger, cantools monitor) and the lean path see the
+    same frames."""
+    from can.interfaces.udp_multicast.utils import pack_message, unpack_message
+
+    from firmware_py.link.transport import pack_udp_frame, unpack_udp_frame
+
+    msg = can.Message(timestamp=timestamp, arbitration_id=can_id, is_extended_id=False,
+                      data=data, channel=None)
+    ours = pack_udp_frame(can_id, data, timestamp)
+    assert ours == pack_message(msg)
+    assert unpack_udp_frame(pack_message(msg)) == (can_id, 0, data)
+    back = unpack_message(ours)
+    assert (back.arbitration_id, bytes(back.data), back.timestamp) == (can_id, data, timestamp)
+
 
 def test_wait_times_out_and_drain_does_not_block(virtual_pair) -> None:  # type: ignore[no-untyped-def]
     ecu, _, _ = virtual_pair
@@ -526,25 +548,3 @@ def _peer_main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(_peer_main(sys.argv[1:]))
-
-
-@settings(max_examples=300, deadline=None)
-@given(can_id=st.integers(0, 0x7FF), data=st.binary(min_size=0, max_size=8),
-       timestamp=st.floats(0.0, 4e9, allow_nan=False))
-def test_the_lean_udp_format_is_python_cans_byte_for_byte(can_id: int, data: bytes,
-                                                          timestamp: float) -> None:
-    """The lean udp_multicast transport writes exactly what python-can's udp_multicast
-    `pack_message` writes for the same classic frame, and reads back what python-can writes,
-    so python-can tools on the group (can.logger, cantools monitor) and the lean path see the
-    same frames."""
-    from can.interfaces.udp_multicast.utils import pack_message, unpack_message
-
-    from firmware_py.link.transport import pack_udp_frame, unpack_udp_frame
-
-    msg = can.Message(timestamp=timestamp, arbitration_id=can_id, is_extended_id=False,
-                      data=data, channel=None)
-    ours = pack_udp_frame(can_id, data, timestamp)
-    assert ours == pack_message(msg)
-    assert unpack_udp_frame(pack_message(msg)) == (can_id, 0, data)
-    back = unpack_message(ours)
-    assert (back.arbitration_id, bytes(back.data), back.timestamp) == (can_id, data, timestamp)
