@@ -92,7 +92,7 @@ STATE_NAMES = (
 # 0.1 ms: 10 substeps per control period. The fastest dynamics are the pressure state near
 # the supply pressure (a few thousand 1/s at full spool), the tyre dampers (~1200 1/s) and the
 # oil column (~40 Hz); RK4 at 0.1 ms resolves them with a wide margin, and halving it changes
-# the seat's acceleration RMS by far less than 1 % (tests/test_model.py, scripts/bench_plant.py).
+# the seat's acceleration RMS by far less than 1 % (tests/test_model.py, scripts/plant_speed.py).
 DEFAULT_DT_INTERNAL_S = 1e-4
 # A state or output beyond this magnitude (in its SI unit) has left every physical range the
 # plant models (pressures are below 1e8 Pa, accelerations below 1e4 m/s^2): the integration
