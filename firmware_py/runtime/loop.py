@@ -21,7 +21,7 @@ each backend overrides one hook):
   CLOCK_MONOTONIC: no drift), instead of at a random phase.
 
 Nothing in a cycle allocates beyond the reading the link hands on and the cycle's small
-result (tests/test_loop.py bounds it): the per-cycle records are preallocated `array`s.
+result (tests/test_allocations.py bounds it): the per-cycle records are preallocated `array`s.
 """
 
 from __future__ import annotations
