@@ -321,6 +321,6 @@ def test_a_plant_command_without_numba_names_the_extra(command: str) -> None:
                           timeout=ROW_TIMEOUT_S, cwd=ROOT)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.splitlines() == [
-        f"{command}: error: the plant model needs numba, which comes with the bench extra: "
-        "pip install 'active-truck-seat[bench]'"], proc.stderr
+        f"{command}: the plant model needs numba: pip install 'active-truck-seat[bench]'"
+    ], proc.stderr
     assert proc.stdout == ""
