@@ -51,11 +51,14 @@ class CycleOutput(NamedTuple):
     diagnostics: ControllerDiagnostics | None
 
 
+_COUNTER_NAMES = ("cycles", "readings", "stale_cycles", "old_readings", "internal_faults",
+                  "restarts")
+
+
 class AppCounters:
     """What the app counted since it started (plain attributes: incremented every cycle)."""
 
-    __slots__ = ("cycles", "readings", "stale_cycles", "old_readings", "internal_faults",
-                 "restarts")
+    __slots__ = _COUNTER_NAMES
 
     def __init__(self) -> None:
         self.cycles = 0
@@ -66,7 +69,8 @@ class AppCounters:
         self.restarts = 0  # new plant sequences adopted (RESYNC_READINGS)
 
     def as_dict(self) -> dict[str, int]:
-        return {k: getattr(self, k) for k in self.__slots__}
+        # the names, not self.__slots__: a compiled build's class has no __slots__ attribute
+        return {k: getattr(self, k) for k in _COUNTER_NAMES}
 
 
 class ControllerApp:

@@ -144,7 +144,7 @@ def _base_context(context: object) -> tuple[float, float]:
                     f"{context!r}")
 
 
-@dataclass(frozen=True)  # not slots: it keeps derived constants beside its fields
+@dataclass(frozen=True)
 class SeatForceModel:
     """f = -F_h(d_h, d_h')/m for the seat on its suspension (eq. 1), from the measured stroke.
 
@@ -190,20 +190,45 @@ class SeatForceModel:
         for name in ("is_cubic", "is_levelled"):
             require(isinstance(getattr(self, name), bool), name, "true or false",
                     getattr(self, name))
-        # derived constants (not fields: no config names them), once instead of every cycle
-        m = self.masses
-        inv_es = 1.0 / m.mass_es_kg
-        object.__setattr__(self, "_inv_es", inv_es)
-        object.__setattr__(self, "_mass_error", max(abs(inv_es - 1.0 / m.mass_min_kg),
-                                                    abs(inv_es - 1.0 / m.mass_max_kg)))
-        object.__setattr__(self, "_mass_min_kg", m.mass_min_kg)
+
+    def bound(self) -> SeatForce:
+        """This model with its derived constants computed once: what the law calls each cycle."""
+        return SeatForce(self)
+
+    def estimate(self, position_m: float, velocity_mps: float, context: object) -> ModelEstimate:
+        """f_es and F (the class docstring); the law holds `bound()`'s, which derives the mass
+        constants once instead of at each call."""
+        return SeatForce(self).estimate(position_m, velocity_mps, context)
+
+
+class SeatForce:
+    """`SeatForceModel.estimate` with the model's fields and derived constants held as plain
+    declared attributes, set once: the form the law calls twice a cycle. A plain class, not the
+    frozen dataclass, so that a compiled build (docs/TIMING.md, "The compiled core") can make
+    it a C struct; the dataclass stays the validated configuration."""
+
+    def __init__(self, model: SeatForceModel) -> None:
+        m = model.masses
+        self.model = model
+        self.k = model.spring_n_per_m
+        self.c = model.damping_ns_per_m
+        self.stroke_error_m = model.stroke_error_m
+        self.stroke_rate_error_mps = model.stroke_rate_error_mps
+        self.force_error_n = model.force_error_n
+        self.body_force_n = model.body_force_n
+        self.is_cubic = model.is_cubic
+        self.is_levelled = model.is_levelled
+        self.inv_es = 1.0 / m.mass_es_kg
+        self.mass_error = max(abs(self.inv_es - 1.0 / m.mass_min_kg),
+                              abs(self.inv_es - 1.0 / m.mass_max_kg))
+        self.mass_min_kg = m.mass_min_kg
 
     def estimate(self, position_m: float, velocity_mps: float, context: object) -> ModelEstimate:
         base_position, base_velocity = _base_context(context)
         d = position_m - base_position
         dd = velocity_mps - base_velocity
-        k = self.spring_n_per_m
-        c = self.damping_ns_per_m
+        k = self.k
+        c = self.c
         if self.is_cubic:
             f_spring = k * (d + d**3)
             f_damper = c * (1.0 + dd * dd) * dd
@@ -214,13 +239,11 @@ class SeatForceModel:
             f_damper = c * dd
             k_local = k
             c_local = c
-        inv_es: float = self._inv_es  # type: ignore[attr-defined]
         uncertain = abs(f_damper) if self.is_levelled else abs(f_spring + f_damper)
         force_error = (k_local * self.stroke_error_m + c_local * self.stroke_rate_error_mps
                        + self.force_error_n + self.body_force_n)
-        return ModelEstimate(-(f_spring + f_damper) * inv_es,
-                             uncertain * self._mass_error  # type: ignore[attr-defined]
-                             + force_error / self._mass_min_kg)  # type: ignore[attr-defined]
+        return ModelEstimate(-(f_spring + f_damper) * self.inv_es,
+                             uncertain * self.mass_error + force_error / self.mass_min_kg)
 
 
 # --- diagnostics and the controllers ------------------------------------------------------
@@ -281,7 +304,7 @@ class SeatController:
         self.force_loop = ForceLoop(c.valve, c.force_loop)
         self.law: SlidingModeLaw | None = None
         if c.kind in (_KIND_SMC, _KIND_SMC_FIXED, _KIND_SMC_QFT):
-            model = c.seat_model or SeatForceModel(masses=c.masses)
+            model = (c.seat_model or SeatForceModel(masses=c.masses)).bound()
             layer = {
                 _KIND_SMC: BoundaryLayer(kind=_LAYER_SIGN),
                 _KIND_SMC_FIXED: BoundaryLayer(

@@ -27,6 +27,7 @@ than the reading it hands on (no dict, no `can.Message`, no `dataclasses.replace
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import ClassVar
 
 from firmware_py.core.errors import ConfigError
 from firmware_py.core.signals import FaultCode, Measurements, SensorReading
@@ -165,7 +166,7 @@ class FrameReceiver:
 class EcuReceiver(FrameReceiver):
     """The controller's side: sensor readings paired, the plant's sync frame read."""
 
-    RX = (SENSORS_A, SENSORS_B, HIL_SYNC)
+    RX: ClassVar[tuple[str, ...]] = (SENSORS_A, SENSORS_B, HIL_SYNC)
 
     def __init__(self, plans: dict[str, MessagePlan], *, max_delta_counter: int = 2,
                  counts: dict[str, int] | None = None) -> None:
@@ -230,7 +231,7 @@ class EcuReceiver(FrameReceiver):
 class PlantReceiver(FrameReceiver):
     """The plant's side: the newest valid SEAT_SPOOL_CMD, with its arrival time."""
 
-    RX = (SPOOL_CMD, CTRL_STATUS)
+    RX: ClassVar[tuple[str, ...]] = (SPOOL_CMD, CTRL_STATUS)
 
     def __init__(self, plans: dict[str, MessagePlan], *, max_delta_counter: int = 2,
                  counts: dict[str, int] | None = None) -> None:
