@@ -13,4 +13,38 @@ The package is in rooms (docs/ARCHITECTURE.md; tests/test_architecture.py holds 
 * `deploy`: `seat-install`.
 """
 
+
+import sys
+
 __version__ = "0.1.0"
+
+#: The modules a control cycle runs through (runtime.loop.Cycle.run and what it calls, the
+#: plant's send path too), which setup.py compiles with mypyc when SEAT_COMPILE=1 (docs/TIMING.md,
+#: "The compiled core"). This file is setup.py's source for the list: it imports only sys.
+COMPILED_MODULES = (
+    "firmware_py.core.signals",
+    "firmware_py.core.smc",
+    "firmware_py.core.estimator",
+    "firmware_py.core.force_loop",
+    "firmware_py.core.controllers",
+    "firmware_py.core.safety",
+    "firmware_py.app",
+    "firmware_py.link.e2e",
+    "firmware_py.link.receiver",
+    "firmware_py.link.transport",
+    "firmware_py.link.node",
+    "firmware_py.runtime.loop",
+)
+
+
+def core_build() -> str:
+    """Which build of COMPILED_MODULES this process runs: "mypyc" (every one an extension
+    module), "python" (every one interpreted), or "mixed" (a broken install: some of each).
+    Imports them, so call it once the process is set up, not at import time."""
+    import importlib
+
+    kinds = set()
+    for name in COMPILED_MODULES:
+        module = sys.modules.get(name) or importlib.import_module(name)
+        kinds.add(str(getattr(module, "__file__", "") or "").endswith((".so", ".pyd")))
+    return "mixed" if len(kinds) > 1 else "mypyc" if kinds == {True} else "python"

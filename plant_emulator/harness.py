@@ -246,11 +246,14 @@ def stop_process(proc: subprocess.Popen, grace_s: float = STOP_GRACE_S,
 
 
 def child_command(kind: str, name: str, args: list[str], out: Path, bus: str) -> list[str]:
-    """`python -m <module> ...` for a process of `kind` (see the module docstring)."""
+    """`python -P -m <module> ...` for a process of `kind` (see the module docstring). -P: the
+    working directory is not put first on sys.path, so a child imports the build this
+    interpreter has installed (a compiled one: docs/TIMING.md) even when run from a checkout,
+    whose interpreted firmware_py would otherwise shadow it."""
     module = MODULES.get(kind)
     if module is None:
         raise ValueError(f"kind: must be one of {sorted(MODULES)}, got {kind!r}")
-    py = [sys.executable, "-m", module]
+    py = [sys.executable, "-P", "-m", module]
     if kind == "controller":
         return [*py, "--bus", bus, "--stats-out", str(out / f"{name}.json"), *args]
     if kind == "plant":
@@ -386,7 +389,7 @@ def run_plan(out_dir: Path, plan: list[Step], *, bus: str = NETNS_BUS, netns: bo
     result_path.unlink(missing_ok=True)
     spec = json.dumps({"out": str(out_dir), "bus": bus,
                        "plan": [{"op": type(s).__name__, **asdict(s)} for s in plan]})
-    driver = spawn([*netns_prefix(), sys.executable, "-m", "plant_emulator.harness", spec],
+    driver = spawn([*netns_prefix(), sys.executable, "-P", "-m", "plant_emulator.harness", spec],
                    out_dir / "harness.log")
     # unshare execs the driver: its pid is a member of the namespace from now on
     log.info("private network namespace: pid %d; watch the bus with %s", driver.pid,

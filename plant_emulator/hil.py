@@ -163,6 +163,7 @@ def make_report(bus: str, netns: bool, args: argparse.Namespace, out: Path,
         "command_latency_us": plant_rep.get("command_latency_us", {}),
         "controller_compute_us": ctrl_rep.get("compute_us", {}),
         "controller_final_mode": ctrl_rep.get("final_mode"),
+        "controller_core_build": ctrl_rep.get("core_build"),
         "controller_stale_cycles": ctrl_rep.get("stale_cycles"),
         "metrics": _read_json(out / "plant" / "metrics.json") or {},
         "returncodes": result.returncodes,
@@ -216,7 +217,7 @@ def _run(args: argparse.Namespace) -> int:
     lat = report["command_latency_us"]
     m = report["metrics"]
     print(f"seat-hil: {report['bus']}, {report['mode']}, {args.link} link, "
-          f"{report['steps']} steps, "
+          f"{report.get('controller_core_build') or 'unknown'} core, {report['steps']} steps, "
           f"{report['frames_lost']} frames lost, overruns {report['overruns']}")
     if lat:
         print(f"  command latency p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us "

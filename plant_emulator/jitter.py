@@ -406,6 +406,7 @@ def summarise(o: JitterOptions, out: Path, ct: CyclictestResult | None,
         "plant_late_rate": lost / steps if steps else None,
         "plant_overruns": plant.get("overruns"),
         "final_mode": ctl.get("final_mode"),
+        "core_build": ctl.get("core_build"),
         "process": ctl.get("process", {}),
         "cpu_use_at_1khz": ctl.get("process", {}).get("cpu_fraction"),
     }

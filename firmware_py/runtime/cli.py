@@ -38,6 +38,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
+from firmware_py import core_build
 from firmware_py.app import ControllerApp
 from firmware_py.core.errors import UsageError
 from firmware_py.runtime.command import (
@@ -90,6 +91,7 @@ def stats(cfg: FirmwareConfig, loop: Loop, scheduler: Scheduler) -> dict[str, An
     c = app.counters
     return {
         "mode": cfg.loop.mode, "wake": cfg.loop.wake, "link_path": cfg.loop.link,
+        "core_build": core_build(),
         "bus": getattr(loop.link, "description", cfg.bus),
         "elapsed_s": elapsed, "cycles": c.cycles, "readings": c.readings,
         "stale_cycles": c.stale_cycles, "old_readings": c.old_readings,
@@ -198,9 +200,9 @@ def _run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, stop)
     rt = setup_realtime(cfg.loop.priority, cfg.loop.cpu, cfg.loop.lock_memory,
                         freeze_gc=args.gc_freeze)
-    log.info("bus %s (%s link), mode %s%s; real-time: %s", link.description, cfg.loop.link,
-             cfg.loop.mode, "" if cfg.loop.mode == "lockstep" else ", wake " + cfg.loop.wake,
-             rt.summary())
+    log.info("bus %s (%s link, %s core), mode %s%s; real-time: %s", link.description,
+             cfg.loop.link, core_build(), cfg.loop.mode,
+             "" if cfg.loop.mode == "lockstep" else ", wake " + cfg.loop.wake, rt.summary())
     if notifier is not None:
         notifier.ready()
     try:
