@@ -41,8 +41,9 @@ kernel_pkg=${SEAT_CI_KERNEL_PACKAGE:-linux-image-amd64}
 vm_pkgs=(qemu-system-x86 "$kernel_pkg" busybox-static cpio xz-utils zstd)
 # What the tests and benches use on the host (and, through the VM's chroot, inside it);
 # systemd (systemd-analyze, systemd-sysusers) and strace for the units' tests
-# (tests/test_systemd.py, test_deploy.py, test_unit_sandbox.py), even where PID 1 is not systemd.
-tool_pkgs=(can-utils rt-tests iproute2 systemd strace)
+# (tests/test_systemd.py, test_deploy.py, test_unit_sandbox.py), even where PID 1 is not systemd;
+# gcc and libc6-dev for the compiled core's build (tests/test_compiled_core.py; mypyc emits C).
+tool_pkgs=(can-utils rt-tests iproute2 systemd strace gcc libc6-dev)
 
 want=()
 for g in "${groups[@]}"; do
