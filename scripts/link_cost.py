@@ -8,20 +8,25 @@ A plant link and the controller's link on the same bus in this process, both on 
 under test; per cycle the plant sends its two sensor frames and then, timed, the controller
 does what its loop does: drain, take the reading, run `ControllerApp.cycle`, encode and send
 the command. Prints p50/p99 per path and python-can's over lean. In the emulated VM only
-the ratio means anything (CPython runs ~15-20x slower under TCG).
+the ratio means anything (CPython runs ~15-20x slower under TCG). It measures the firmware
+the interpreter imports: an installed build if there is one (a compiled build: docs/TIMING.md,
+"The compiled core"), else this checkout; the last line names which ("mypyc"/"python" core).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if importlib.util.find_spec("firmware_py") is None:  # an installed build (a compiled one) wins
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from firmware_py import core_build  # noqa: E402
 from firmware_py.app import ControllerApp  # noqa: E402
 from firmware_py.core.signals import Measurements  # noqa: E402
 from firmware_py.link.node import open_ecu_link, open_plant_link  # noqa: E402
@@ -74,7 +79,9 @@ def main() -> int:
         q = result[path]
         print(f"{path:10s} cycle p50 {q['p50']:8.1f} us  p99 {q['p99']:8.1f} us")
     r = result["python_can_over_lean"]
-    print(f"python-can / lean: p50 {r['p50']:.2f}x, p99 {r['p99']:.2f}x ({args.bus})")
+    result["core_build"] = core_build()
+    print(f"python-can / lean: p50 {r['p50']:.2f}x, p99 {r['p99']:.2f}x ({args.bus}, "
+          f"{result['core_build']} core)")
     print(json.dumps(result))
     return 0
 
