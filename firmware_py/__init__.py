@@ -13,7 +13,6 @@ The package is in rooms (docs/ARCHITECTURE.md; tests/test_architecture.py holds 
 * `deploy`: `seat-install`.
 """
 
-
 import sys
 
 __version__ = "0.1.0"

@@ -7,10 +7,10 @@
 The cycle is the real one (`runtime.loop.Cycle.run`: take the reading, `ControllerApp.cycle`,
 encode and send the command, a status frame every 10th cycle) on the real `EcuLink`, fed the
 two sensor frames of each step that the real `PlantLink` encoded beforehand; the transport is
-a list in memory, so this times the firmware's own code, back to back and warm, the way
-`../shared/bench/lean_cycle.py` (run right after, in a child process) times its stand-in. It
-measures the firmware the interpreter imports: an installed build if there is one, else this
-checkout; the first line names which ("mypyc" or "python" core).
+a list in memory (plant_emulator.memory_bus), so this times the firmware's own code, back to
+back and warm, the way `../shared/bench/lean_cycle.py` (run right after, in a child process)
+times its stand-in. It measures the firmware the interpreter imports: an installed build if
+there is one, else this checkout; the first line names which ("mypyc" or "python" core).
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import argparse
 import gc
 import importlib.util
 import json
-import math
 import subprocess
 import sys
 import time
@@ -30,56 +29,18 @@ if importlib.util.find_spec("firmware_py") is None:  # an installed build (a com
 
 from firmware_py import core_build  # noqa: E402
 from firmware_py.app import ControllerApp  # noqa: E402
-from firmware_py.core.signals import Measurements  # noqa: E402
-from firmware_py.link.node import EcuLink, PlantLink  # noqa: E402
-from firmware_py.link.transport import TX_OK  # noqa: E402
+from firmware_py.link.node import EcuLink  # noqa: E402
 from firmware_py.runtime.config import load_config  # noqa: E402
 from firmware_py.runtime.loop import Cycle, CycleRecord  # noqa: E402
 from firmware_py.runtime.timing import CONTROL_PERIOD_S, percentiles  # noqa: E402
+from plant_emulator.memory_bus import ListTransport, ride_frames  # noqa: E402
 
 LEAN_CYCLE = Path(__file__).resolve().parents[2] / "shared" / "bench" / "lean_cycle.py"
 WARM = 3000  # INIT, the ramp-in, well into ACTIVE
 
 
-class MemoryTransport:
-    """Frames from a list (None ends a period); sends discarded."""
-
-    last_tx_error = None
-
-    def __init__(self, frames: list) -> None:
-        self.frames = frames
-        self.i = 0
-
-    def send(self, can_id: int, data: bytes) -> int:
-        return TX_OK
-
-    def poll(self, timeout_s: float):
-        frame = self.frames[self.i]
-        if frame is None:
-            return None
-        self.i += 1
-        return frame
-
-    def close(self) -> None:
-        pass
-
-
-def frames(n: int) -> list:
-    plant = PlantLink(MemoryTransport([None]))
-    out: list = []
-    for k in range(n):
-        t = k * CONTROL_PERIOD_S
-        meas = Measurements(0.8 * math.sin(2 * math.pi * 2 * t) + 0.3 * math.sin(14 * math.pi * t),
-                            0.002 * math.sin(t), 1e-4 * math.sin(6 * math.pi * t),
-                            2e5 * math.sin(4 * math.pi * t), 0.005 * math.sin(2.6 * math.pi * t))
-        out.extend((frame_id, 0, data, k * 1_000_000)
-                   for frame_id, data in plant.sensor_frames(meas, k, k % 15))
-        out.append(None)
-    return out
-
-
 def cycle_cost(cycles: int) -> dict[str, float]:
-    transport = MemoryTransport(frames(WARM + cycles))
+    transport = ListTransport(ride_frames(WARM + cycles))
     link = EcuLink(transport)
     cfg = load_config(None)
     app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
@@ -92,7 +53,7 @@ def cycle_cost(cycles: int) -> dict[str, float]:
         link.drain()
         cycle.run(0, 0, 0)
         dt = time.perf_counter_ns() - t0
-        transport.i += 1  # past this period's end marker
+        transport.next_period()
         if k >= WARM:
             samples.append(dt / 1e3)
     if app.safety.mode.name != "ACTIVE":

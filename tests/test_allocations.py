@@ -18,16 +18,15 @@ memory, so the test measures the firmware, not the socket. Two bounds:
 from __future__ import annotations
 
 import gc
-import math
 import tracemalloc
 
 from firmware_py.app import ControllerApp
-from firmware_py.core.signals import Measurements, Mode
-from firmware_py.link.node import EcuLink, PlantLink
-from firmware_py.link.transport import TX_OK
+from firmware_py.core.signals import Mode
+from firmware_py.link.node import EcuLink
 from firmware_py.runtime.config import load_config
 from firmware_py.runtime.loop import Cycle, CycleRecord
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
+from plant_emulator.memory_bus import ListTransport, ride_frames
 
 PEAK_BYTES = 800
 GROWTH_BYTES = 512
@@ -35,51 +34,9 @@ WARM_CYCLES = 3000  # INIT, the ramp-in, and well into ACTIVE
 MEASURED_CYCLES = 2000
 
 
-class ListTransport:
-    """Frames from a list, None marking the end of a period; sends discarded."""
-
-    last_tx_error = None
-
-    def __init__(self, frames: list) -> None:
-        self.frames = frames
-        self.i = 0
-
-    def send(self, can_id: int, data: bytes) -> int:
-        return TX_OK
-
-    def poll(self, timeout_s: float):
-        frame = self.frames[self.i]
-        if frame is None:
-            return None
-        self.i += 1
-        return frame
-
-    def close(self) -> None:
-        pass
-
-
-def _frames(n: int) -> list:
-    """n plant steps of a rough ride, encoded by the plant's own link."""
-    plant = PlantLink(ListTransport([None]))
-    frames: list = []
-    for k in range(n):
-        t = k * CONTROL_PERIOD_S
-        meas = Measurements(
-            sprung_accel_mps2=(0.8 * math.sin(2 * math.pi * 2 * t)
-                               + 0.3 * math.sin(2 * math.pi * 7 * t)),
-            roll_rad=0.002 * math.sin(t),
-            spool_position_m=1e-4 * math.sin(2 * math.pi * 3 * t),
-            pressure_drop_pa=2e5 * math.sin(2 * math.pi * 2 * t),
-            stroke_m=0.005 * math.sin(2 * math.pi * 1.3 * t))
-        for frame_id, data in plant.sensor_frames(meas, k, k % 15):
-            frames.append((frame_id, 0, data, k * 1_000_000))
-        frames.append(None)
-    return frames
-
-
 def _steady_cycle():
     n = WARM_CYCLES + 2 * MEASURED_CYCLES + 10
-    transport = ListTransport(_frames(n))
+    transport = ListTransport(ride_frames(n))
     link = EcuLink(transport)
     cfg = load_config(None)
     app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
@@ -87,7 +44,7 @@ def _steady_cycle():
 
     def one():
         link.drain()
-        transport.i += 1  # past this period's end marker
+        transport.next_period()
         return cycle.run(0, 0, 0)
 
     for _ in range(WARM_CYCLES):

@@ -13,7 +13,6 @@ printed by repr (a float's repr is its exact value), so the two outputs must be 
 
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import subprocess
@@ -35,56 +34,26 @@ def _trace(closed_loop: bool = True) -> list[str]:
     from firmware_py import core_build
     from firmware_py.app import ControllerApp
     from firmware_py.core.controllers import ControllerKind
-    from firmware_py.core.signals import Measurements
-    from firmware_py.link.node import EcuLink, PlantLink
-    from firmware_py.link.transport import TX_OK
+    from firmware_py.link.node import EcuLink
     from firmware_py.runtime.config import load_config
     from firmware_py.runtime.loop import Cycle, CycleRecord
     from firmware_py.runtime.timing import CONTROL_PERIOD_S
-
-    class Transport:
-        last_tx_error = None
-
-        def __init__(self) -> None:
-            self.queue: list = []
-            self.sent: list[bytes] = []
-
-        def send(self, can_id: int, data: bytes) -> int:
-            self.sent.append(bytes(data))
-            return TX_OK
-
-        def poll(self, timeout_s: float):
-            return self.queue.pop(0) if self.queue else None
-
-        def close(self) -> None:
-            pass
+    from plant_emulator.memory_bus import ListTransport, ride_frames
 
     lines = [f"build {core_build()}"]
-    plant = PlantLink(Transport())
-    transport = Transport()
+    transport = ListTransport(ride_frames(CYCLES, gap=GAP, damaged=(DAMAGED,)), keep_sent=True)
     link = EcuLink(transport)
     cfg = load_config(None)
     app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
     cycle = Cycle(app, link, CycleRecord(CYCLES))
     for k in range(CYCLES):
-        t = k * CONTROL_PERIOD_S
-        meas = Measurements(
-            sprung_accel_mps2=(0.8 * math.sin(2 * math.pi * 2 * t)
-                               + 0.3 * math.sin(2 * math.pi * 7 * t)),
-            roll_rad=0.002 * math.sin(t),
-            spool_position_m=1e-4 * math.sin(2 * math.pi * 3 * t),
-            pressure_drop_pa=2e5 * math.sin(2 * math.pi * 2 * t),
-            stroke_m=0.005 * math.sin(2 * math.pi * 1.3 * t))
-        if k not in GAP:
-            for frame_id, data in plant.sensor_frames(meas, k, k % 15):
-                if k == DAMAGED and frame_id == plant.plans["SEAT_SENSORS_B"].frame_id:
-                    data = bytes([data[0] ^ 0x5A]) + data[1:]
-                transport.queue.append((frame_id, 0, data, k * 1_000_000))
         link.drain()
+        transport.next_period()
         out = cycle.run(0, 0, 0)
         d = out.diagnostics
         lines.append(f"{k} {out.spool_command_m!r} {out.mode.name} {out.fault.name} "
                      f"{out.echo_step} {tuple(d) if d is not None else None!r}")
+    assert transport.sent is not None
     lines.append(f"frames {[data.hex() for data in transport.sent[-30:]]}")
     lines.append(f"counters {sorted(link.counters.items())} {app.counters.as_dict()}")
     if not closed_loop:
@@ -99,8 +68,7 @@ def _trace(closed_loop: bool = True) -> list[str]:
 
 
 def _run(build_root: Path, tmp: Path) -> list[str]:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(build_root), str(ROOT)]),
-           "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", str(tmp / "numba"))}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(build_root), str(ROOT)])}
     proc = subprocess.run([sys.executable, str(Path(__file__).resolve())], cwd=tmp, env=env,
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
