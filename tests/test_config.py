@@ -119,3 +119,30 @@ def test_unreadable_and_invalid_files(tmp_path: Path) -> None:
 def test_controller_tables_refuse_what_a_file_cannot_say() -> None:
     with pytest.raises(ConfigError, match="phi_initial"):
         controller_tables(dataclasses.replace(SHIPPED_CONTROLLER, phi_initial=None))
+
+
+@dataclasses.dataclass(frozen=True)
+class _TypedParams:
+    """Stands in for a compiled build's dataclass: its constructor checks types itself and
+    raises a TypeError that names no field (mypyc's "int object expected; got float")."""
+
+    count: int = 1
+    gain: float = 2.0
+
+    def __post_init__(self) -> None:
+        if type(self.count) is not int:
+            raise TypeError(f"int object expected; got {type(self.count).__name__}")
+        if self.gain <= 0:
+            raise ConfigError(f"gain: must be > 0, got {self.gain!r}")
+
+
+def test_a_type_error_that_names_no_field_is_reported_with_its_field() -> None:
+    from firmware_py.runtime.config import _build
+
+    with pytest.raises(ConfigError, match=r"^\[safety\] count: wrong type, got 1\.5 "
+                                          r"\(int object expected; got float\)$"):
+        _build(_TypedParams, {"gain": 3.0, "count": 1.5}, "safety", _TypedParams())
+    # a field whose own check refuses it is not the one blamed for the TypeError
+    with pytest.raises(ConfigError, match=r"^\[safety\] count: wrong type"):
+        _build(_TypedParams, {"gain": -1.0, "count": 1.5}, "safety", _TypedParams())
+    assert _build(_TypedParams, {"count": 3}, "safety", _TypedParams()) == _TypedParams(3)

@@ -122,11 +122,23 @@ def _build(cls: type, table: dict[str, Any], where: str, default: Any = None) ->
     for key in table:
         if key not in known:
             raise ConfigError(f"[{where}] {key}: unknown field; known: {', '.join(sorted(known))}")
+    def build(values: dict[str, Any]) -> Any:
+        return dataclasses.replace(default, **values) if default is not None else cls(**values)
+
     try:
-        return dataclasses.replace(default, **table) if default is not None else cls(**table)
+        return build(table)
     except ConfigError as err:
         raise ConfigError(f"[{where}] {err}") from None
     except TypeError as err:
+        # the compiled build's constructors check each argument's type before the field's own
+        # check runs, and their TypeError names no field: find the field by trying each alone
+        for key, value in table.items():
+            try:
+                build({key: value})
+            except TypeError as one:
+                raise ConfigError(f"[{where}] {key}: wrong type, got {value!r} ({one})") from None
+            except ConfigError:
+                pass
         raise ConfigError(f"[{where}]: {err}") from None
 
 
