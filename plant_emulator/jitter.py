@@ -317,9 +317,12 @@ def run_transport_floor(o: JitterOptions, out: Path) -> dict[str, object]:
     floor_out = out / "transport-floor"
     floor_out.mkdir(exist_ok=True)
     result_file = floor_out / "pingpong.json"
+    echo_file = floor_out / "echo.json"
     result_file.unlink(missing_ok=True)
+    echo_file.unlink(missing_ok=True)
     plan: list[Step] = [
-        Start("echo", "pingpong", ["echo", *_sched_args(o.priority, o.cpu)]),
+        Start("echo", "pingpong", ["echo", "--out", str(echo_file),
+                                   *_sched_args(o.priority, o.cpu)]),
         WaitLine("echo", ECHO_READY, 30.0),
         Start("ping", "pingpong", ["ping", "--duration", f"{o.duration_s:g}", "--out",
                                    str(result_file), "--window-us", str(PLANT_WINDOW_US),
@@ -331,7 +334,10 @@ def run_transport_floor(o: JitterOptions, out: Path) -> dict[str, object]:
         raise KeyboardInterrupt
     if result.error is not None or not result_file.exists():
         return {"error": result.error or "no pingpong.json"}
-    return dict(json.loads(result_file.read_text()))
+    floor = dict(json.loads(result_file.read_text()))
+    if echo_file.exists():  # the echo's CPU use: the floor beside the controller's
+        floor["echo_cpu_use_at_1khz"] = json.loads(echo_file.read_text()).get("cpu_use_at_1khz")
+    return floor
 
 
 _LEAN_LINE = re.compile(r"p50 ([\d.]+) us, p99 ([\d.]+) us, p99\.9 ([\d.]+) us \((\d+) cycles")
@@ -447,6 +453,9 @@ def add_references(result: dict, transport_floor: dict, lean_cycle: dict | None,
         ratios_["compute_over_lean_cycle"] = ratios(ours["compute_us"], lean_cycle)
     if python_can:
         ratios_["python_can_compute_over_lean"] = compute_ratio(ours, python_can)
+    echo_cpu, cpu = transport_floor.get("echo_cpu_use_at_1khz"), ours.get("cpu_use_at_1khz")
+    if echo_cpu and cpu is not None:
+        ratios_["cpu_use_over_transport_floor_echo"] = cpu / echo_cpu
     result["targets"] = targets(ours, result["cyclictest"], floor_lat, lean_cycle)
     return result
 
@@ -657,7 +666,10 @@ def format_summary(r: dict) -> str:
         lines.append(f"  cyclictest >= 1 ms: {f['latencies_at_least_1ms']} of {f['cycles']} "
                      f"({100 * f['rate_at_least_1ms']:.3f} %)")
     if c["cpu_use_at_1khz"] is not None:
-        lines.append(f"  controller CPU use at 1 kHz: {100 * c['cpu_use_at_1khz']:.1f} %")
+        echo_cpu = r.get("transport_floor", {}).get("echo_cpu_use_at_1khz")
+        lines.append(f"  controller CPU use at 1 kHz: {100 * c['cpu_use_at_1khz']:.1f} %"
+                     + (f" (the transport floor's echo: {100 * echo_cpu:.1f} %)"
+                        if echo_cpu is not None else ""))
     for k, t in r["targets"].items():
         lines.append(f"  target {k}: {t}")
     for n in r["not_set"]:

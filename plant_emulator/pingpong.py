@@ -3,7 +3,7 @@
 seat-bench jitter runs it beside the HIL (same bus, CPUs and priorities) so the HIL's
 sensor-to-command latency can be judged against what the bus and the scheduler cost alone:
 
-    python -m plant_emulator.pingpong echo --bus SPEC [--priority P] [--cpu C]
+    python -m plant_emulator.pingpong echo --bus SPEC [--priority P] [--cpu C] [--out FILE]
     python -m plant_emulator.pingpong ping --bus SPEC --duration S --out FILE [--priority P]
                                            [--cpu C] [--window-us 800]
 
@@ -15,7 +15,9 @@ payload: no decode, no law, no encode). Both use the lean transports of firmware
 (raw SocketCAN or udp_multicast), as the HIL's lean path does. The latency is measured the way
 seat-plant measures its command latency: from just before the first sensor frame is sent to the
 kernel's receive timestamp of the answer. FILE gets the percentiles, the count of answers
-later than the window, and the settings.
+later than the window, and the settings. `echo --out FILE` writes the echo's own CPU use over
+its answers (the floor beside the controller's CPU use: what a process that only receives and
+answers on this bus costs at 1 kHz).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from firmware_py.runtime.command import CommandParser, add_common_options, run_c
 from firmware_py.runtime.timing import CONTROL_PERIOD_NS, RateKeeper, percentiles, setup_realtime
 
 READY_LINE = "pingpong echo ready"
+CPU_SAMPLE_EVERY = 1000
 _running = True
 
 
@@ -53,15 +56,28 @@ def _echo(args: argparse.Namespace) -> int:
     print(READY_LINE, "; ".join(rt.refused) or "", flush=True)
     send = transport.send
     answered = 0
+    # CPU over the answering, from the first answer to the last sample (every CPU_SAMPLE_EVERY
+    # answers: CLOCK_PROCESS_CPUTIME_ID is a system call, not one per answer)
+    cpu0 = wall0 = cpu1 = wall1 = 0.0
     try:
         while _running:
             frame = transport.poll(0.1)
             if frame is not None and frame[0] == b_id:
                 send(cmd_id, reply)
                 answered += 1
+                if answered % CPU_SAMPLE_EVERY == 1:
+                    cpu1, wall1 = time.process_time(), time.monotonic()
+                    if answered == 1:
+                        cpu0, wall0 = cpu1, wall1
     finally:
         transport.close()
-    print(f"pingpong echo: answered {answered} frames", flush=True)
+    cpu_use = (cpu1 - cpu0) / (wall1 - wall0) if wall1 > wall0 else None
+    if args.out is not None:
+        write_atomic(args.out, json.dumps({"answered": answered, "cpu_s": cpu1 - cpu0,
+                                           "elapsed_s": wall1 - wall0,
+                                           "cpu_use_at_1khz": cpu_use}, indent=2) + "\n")
+    print(f"pingpong echo: answered {answered} frames"
+          + (f", CPU {100 * cpu_use:.1f} % of a core" if cpu_use is not None else ""), flush=True)
     return 0
 
 
@@ -133,7 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--priority", type=int, help="SCHED_FIFO priority")
     p.add_argument("--cpu", type=int, help="CPU to pin to")
     p.add_argument("--duration", type=float, default=10.0, help="ping: seconds of pings")
-    p.add_argument("--out", type=Path, help="ping: JSON result file")
+    p.add_argument("--out", type=Path, help="ping: JSON result file (required); echo: its "
+                   "CPU use over the answers, as JSON")
     p.add_argument("--window-us", type=float, default=800.0,
                    help="ping: how long to wait for each answer (seat-plant's window)")
     return p
