@@ -2,8 +2,9 @@
 
 The plant's sensor frames of a rough ride are encoded beforehand by the plant's own link
 (`PlantLink.sensor_frames`) and handed to a controller's `EcuLink` one period at a time; what
-the controller sends is kept. tests/test_allocations.py bounds the cycle's allocations with it,
-tests/test_compiled_core.py traces the cycle under both builds, scripts/cycle_cost.py times it.
+the controller sends is kept. `MemoryCycle` is the real `Cycle` on the real `EcuLink` with the
+shipped configuration, fed that way: tests/test_allocations.py bounds its allocations,
+tests/test_compiled_core.py traces it under both builds, scripts/cycle_cost.py times it.
 Imports only the firmware (scripts/aarch64-check copies it beside firmware_py).
 """
 
@@ -12,10 +13,13 @@ from __future__ import annotations
 import math
 from collections.abc import Container
 
+from firmware_py.app import ControllerApp, CycleOutput
 from firmware_py.core.signals import Measurements
-from firmware_py.link.node import PlantLink
+from firmware_py.link.node import EcuLink, PlantLink
 from firmware_py.link.receiver import SENSORS_B
 from firmware_py.link.transport import TX_OK
+from firmware_py.runtime.config import load_config
+from firmware_py.runtime.loop import Cycle, CycleRecord
 from firmware_py.runtime.timing import CONTROL_PERIOD_S
 
 
@@ -75,3 +79,24 @@ def ride_frames(n: int, *, gap: Container[int] = (), damaged: Container[int] = (
                 frames.append((frame_id, 0, data, k * 1_000_000))
         frames.append(None)
     return frames
+
+
+class MemoryCycle:
+    """The real cycle (`runtime.loop.Cycle`: take the reading, `ControllerApp.cycle`, encode
+    and send the command, a status frame every 10th cycle) on the real `EcuLink` with the
+    shipped configuration, fed `ride_frames(n, ...)`; `step()` runs one period."""
+
+    def __init__(self, n: int, *, gap: Container[int] = (), damaged: Container[int] = (),
+                 keep_sent: bool = False) -> None:
+        self.transport = ListTransport(ride_frames(n, gap=gap, damaged=damaged),
+                                       keep_sent=keep_sent)
+        self.link = EcuLink(self.transport)
+        cfg = load_config(None)
+        self.app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
+        self.cycle = Cycle(self.app, self.link, CycleRecord(n))
+
+    def step(self) -> CycleOutput:
+        """One period: this step's frames drained, the cycle run on them."""
+        self.link.drain()
+        self.transport.next_period()
+        return self.cycle.run(0, 0, 0)

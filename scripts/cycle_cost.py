@@ -6,11 +6,12 @@
 
 The cycle is the real one (`runtime.loop.Cycle.run`: take the reading, `ControllerApp.cycle`,
 encode and send the command, a status frame every 10th cycle) on the real `EcuLink`, fed the
-two sensor frames of each step that the real `PlantLink` encoded beforehand; the transport is
-a list in memory (plant_emulator.memory_bus), so this times the firmware's own code, back to
-back and warm, the way `../shared/bench/lean_cycle.py` (run right after, in a child process)
-times its stand-in. It measures the firmware the interpreter imports: an installed build if
-there is one, else this checkout; the first line names which ("mypyc" or "python" core).
+two sensor frames of each step that the real `PlantLink` encoded beforehand
+(plant_emulator.memory_bus.MemoryCycle: the transport is a list in memory), so this times the
+firmware's own code, back to back and warm, the way `../shared/bench/lean_cycle.py` (run right
+after, in a child process) times its stand-in. It measures the firmware the interpreter
+imports: an installed build if there is one, else this checkout; the first line names which
+("mypyc" or "python" core).
 """
 
 from __future__ import annotations
@@ -28,36 +29,28 @@ if importlib.util.find_spec("firmware_py") is None:  # an installed build (a com
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from firmware_py import core_build  # noqa: E402
-from firmware_py.app import ControllerApp  # noqa: E402
-from firmware_py.link.node import EcuLink  # noqa: E402
-from firmware_py.runtime.config import load_config  # noqa: E402
-from firmware_py.runtime.loop import Cycle, CycleRecord  # noqa: E402
-from firmware_py.runtime.timing import CONTROL_PERIOD_S, percentiles  # noqa: E402
-from plant_emulator.memory_bus import ListTransport, ride_frames  # noqa: E402
+from firmware_py.runtime.timing import percentiles  # noqa: E402
+from plant_emulator.memory_bus import MemoryCycle  # noqa: E402
 
 LEAN_CYCLE = Path(__file__).resolve().parents[2] / "shared" / "bench" / "lean_cycle.py"
 WARM = 3000  # INIT, the ramp-in, well into ACTIVE
 
 
 def cycle_cost(cycles: int) -> dict[str, float]:
-    transport = ListTransport(ride_frames(WARM + cycles))
-    link = EcuLink(transport)
-    cfg = load_config(None)
-    app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
-    cycle = Cycle(app, link, CycleRecord(WARM + cycles))
+    rig = MemoryCycle(WARM + cycles)
+    step = rig.step
     samples = []
     gc.collect()
     gc.freeze()
     for k in range(WARM + cycles):
         t0 = time.perf_counter_ns()
-        link.drain()
-        cycle.run(0, 0, 0)
+        step()
         dt = time.perf_counter_ns() - t0
-        transport.next_period()
         if k >= WARM:
             samples.append(dt / 1e3)
-    if app.safety.mode.name != "ACTIVE":
-        raise SystemExit(f"cycle_cost: the cycle ended in {app.safety.mode.name}, not ACTIVE")
+    mode = rig.app.safety.mode.name
+    if mode != "ACTIVE":
+        raise SystemExit(f"cycle_cost: the cycle ended in {mode}, not ACTIVE")
     return percentiles(samples)
 
 

@@ -20,13 +20,8 @@ from __future__ import annotations
 import gc
 import tracemalloc
 
-from firmware_py.app import ControllerApp
 from firmware_py.core.signals import Mode
-from firmware_py.link.node import EcuLink
-from firmware_py.runtime.config import load_config
-from firmware_py.runtime.loop import Cycle, CycleRecord
-from firmware_py.runtime.timing import CONTROL_PERIOD_S
-from plant_emulator.memory_bus import ListTransport, ride_frames
+from plant_emulator.memory_bus import MemoryCycle
 
 PEAK_BYTES = 800
 GROWTH_BYTES = 512
@@ -35,18 +30,7 @@ MEASURED_CYCLES = 2000
 
 
 def _steady_cycle():
-    n = WARM_CYCLES + 2 * MEASURED_CYCLES + 10
-    transport = ListTransport(ride_frames(n))
-    link = EcuLink(transport)
-    cfg = load_config(None)
-    app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
-    cycle = Cycle(app, link, CycleRecord(n))
-
-    def one():
-        link.drain()
-        transport.next_period()
-        return cycle.run(0, 0, 0)
-
+    one = MemoryCycle(WARM_CYCLES + 2 * MEASURED_CYCLES + 10).step
     for _ in range(WARM_CYCLES):
         out = one()
     assert out.mode == Mode.ACTIVE and out.spool_command_m != 0.0

@@ -32,30 +32,20 @@ def _trace(closed_loop: bool = True) -> list[str]:
     """The trace of the module docstring, one line per cycle (`closed_loop`: with the closed
     loop's lines; scripts/aarch64-check leaves them out, as the plant needs numba)."""
     from firmware_py import core_build
-    from firmware_py.app import ControllerApp
     from firmware_py.core.controllers import ControllerKind
-    from firmware_py.link.node import EcuLink
-    from firmware_py.runtime.config import load_config
-    from firmware_py.runtime.loop import Cycle, CycleRecord
-    from firmware_py.runtime.timing import CONTROL_PERIOD_S
-    from plant_emulator.memory_bus import ListTransport, ride_frames
+    from plant_emulator.memory_bus import MemoryCycle
 
     lines = [f"build {core_build()}"]
-    transport = ListTransport(ride_frames(CYCLES, gap=GAP, damaged=(DAMAGED,)), keep_sent=True)
-    link = EcuLink(transport)
-    cfg = load_config(None)
-    app = ControllerApp(cfg.controller, cfg.safety, period_s=CONTROL_PERIOD_S)
-    cycle = Cycle(app, link, CycleRecord(CYCLES))
+    rig = MemoryCycle(CYCLES, gap=GAP, damaged=(DAMAGED,), keep_sent=True)
     for k in range(CYCLES):
-        link.drain()
-        transport.next_period()
-        out = cycle.run(0, 0, 0)
+        out = rig.step()
         d = out.diagnostics
         lines.append(f"{k} {out.spool_command_m!r} {out.mode.name} {out.fault.name} "
                      f"{out.echo_step} {tuple(d) if d is not None else None!r}")
-    assert transport.sent is not None
-    lines.append(f"frames {[data.hex() for data in transport.sent[-30:]]}")
-    lines.append(f"counters {sorted(link.counters.items())} {app.counters.as_dict()}")
+    sent = rig.transport.sent
+    assert sent is not None
+    lines.append(f"frames {[data.hex() for data in sent[-30:]]}")
+    lines.append(f"counters {sorted(rig.link.counters.items())} {rig.app.counters.as_dict()}")
     if not closed_loop:
         return lines
     from plant_emulator.closed_loop import run_closed_loop

@@ -209,7 +209,6 @@ class SeatForce:
 
     def __init__(self, model: SeatForceModel) -> None:
         m = model.masses
-        self.model = model
         self.k = model.spring_n_per_m
         self.c = model.damping_ns_per_m
         self.stroke_error_m = model.stroke_error_m
